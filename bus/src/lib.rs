@@ -1,0 +1,1 @@
+//! Typed Zenoh publish/subscribe for comanip streams, connection flags, liveliness.

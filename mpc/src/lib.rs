@@ -1,0 +1,1 @@
+//! The GP-MPC planner: force reference and admittance planned by SQP.

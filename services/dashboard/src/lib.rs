@@ -1,0 +1,1 @@
+//! Rerun live dashboard.

@@ -1,0 +1,1 @@
+//! comanip driver service.

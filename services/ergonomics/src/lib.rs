@@ -1,0 +1,1 @@
+//! comanip ergonomics service.

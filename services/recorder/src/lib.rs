@@ -1,0 +1,1 @@
+//! MCAP recorder, replay, info and plots.

@@ -1,0 +1,1 @@
+//! Bullet-based contact simulator: robot, environment, person and F/T sensor.
