@@ -1,0 +1,626 @@
+//! comanip's own messages, ROS 2 package `comanip_msgs` (the `.msg` files are in `protocol/msg/comanip_msgs`).
+
+use serde::{Deserialize, Serialize};
+use serde_repr::{Deserialize_repr, Serialize_repr};
+
+use crate::ros::{Header, Point, Pose, Twist, Vector3, Wrench, def};
+use crate::validate::{all_finite, finite, in_range, length, string};
+use crate::{Message, MsgDef, Validate, ValidationError};
+
+def!(
+    ROBOT_STATE,
+    "comanip_msgs/msg/RobotState",
+    "comanip_msgs/RobotState.msg",
+    [HEADER, POSE, TWIST]
+);
+def!(
+    ROBOT_COMMAND,
+    "comanip_msgs/msg/RobotCommand",
+    "comanip_msgs/RobotCommand.msg",
+    [HEADER, POSE, TWIST]
+);
+def!(
+    IMPEDANCE_STEP,
+    "comanip_msgs/msg/ImpedanceStep",
+    "comanip_msgs/ImpedanceStep.msg",
+    [WRENCH]
+);
+def!(
+    PLANNED_TRAJECTORY,
+    "comanip_msgs/msg/PlannedTrajectory",
+    "comanip_msgs/PlannedTrajectory.msg",
+    [POINT, VECTOR3]
+);
+def!(
+    IMPEDANCE_PLAN,
+    "comanip_msgs/msg/ImpedancePlan",
+    "comanip_msgs/ImpedancePlan.msg",
+    [HEADER, IMPEDANCE_STEP, PLANNED_TRAJECTORY]
+);
+def!(
+    BELIEF,
+    "comanip_msgs/msg/Belief",
+    "comanip_msgs/Belief.msg",
+    [HEADER]
+);
+def!(
+    ERGONOMICS,
+    "comanip_msgs/msg/Ergonomics",
+    "comanip_msgs/Ergonomics.msg",
+    [HEADER, POINT]
+);
+def!(
+    LOOP_TIMING,
+    "comanip_msgs/msg/LoopTiming",
+    "comanip_msgs/LoopTiming.msg",
+    []
+);
+def!(
+    DRIVER_STATUS,
+    "comanip_msgs/msg/DriverStatus",
+    "comanip_msgs/DriverStatus.msg",
+    [HEADER, WRENCH, LOOP_TIMING]
+);
+def!(
+    SIM_TRUTH,
+    "comanip_msgs/msg/SimTruth",
+    "comanip_msgs/SimTruth.msg",
+    [HEADER, WRENCH, POINT]
+);
+def!(
+    SENSING_STATUS,
+    "comanip_msgs/msg/SensingStatus",
+    "comanip_msgs/SensingStatus.msg",
+    [HEADER, WRENCH]
+);
+def!(
+    TARE_REQUEST,
+    "comanip_msgs/msg/TareRequest",
+    "comanip_msgs/TareRequest.msg",
+    [HEADER]
+);
+
+use crate::ros::{HEADER, POINT, POSE, TWIST, VECTOR3, WRENCH};
+
+/// Most modes (human goals) a belief or plan may carry.
+pub const MAX_MODES: usize = 16;
+/// Most steps an impedance plan may carry.
+pub const MAX_PLAN_STEPS: usize = 200;
+
+fn header(h: &Header) -> Result<(), ValidationError> {
+    h.validate().map_err(|e| e.within("header"))
+}
+
+/// `comanip_msgs/msg/RobotState`: the measured tool pose and twist in the robot base frame.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobotState {
+    /// Time of measurement, base frame.
+    pub header: Header,
+    /// Tool centre point pose, m.
+    pub pose: Pose,
+    /// Tool centre point twist, m/s and rad/s.
+    pub twist: Twist,
+    /// Counts up by one per sample.
+    pub sequence: u64,
+}
+
+impl Validate for RobotState {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        self.pose.validate().map_err(|e| e.within("pose"))?;
+        self.twist.validate().map_err(|e| e.within("twist"))
+    }
+}
+
+impl Message for RobotState {
+    const DEF: &'static MsgDef = &ROBOT_STATE;
+}
+
+/// What a [`RobotCommand`] asks of the robot.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize_repr, Deserialize_repr)]
+#[repr(u8)]
+pub enum CommandMode {
+    /// Track the commanded pose and twist.
+    #[default]
+    Follow = 0,
+    /// Stay where the robot is.
+    Hold = 1,
+}
+
+/// `comanip_msgs/msg/RobotCommand`: the pose and twist a position-controlled robot follows.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RobotCommand {
+    /// Time the command is for, base frame.
+    pub header: Header,
+    /// Commanded tool pose.
+    pub pose: Pose,
+    /// Commanded tool twist (feed-forward).
+    pub twist: Twist,
+    /// Follow or hold.
+    pub mode: CommandMode,
+    /// Counts up by one per command.
+    pub sequence: u64,
+}
+
+impl Validate for RobotCommand {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        self.pose.validate().map_err(|e| e.within("pose"))?;
+        self.twist.validate().map_err(|e| e.within("twist"))
+    }
+}
+
+impl Message for RobotCommand {
+    const DEF: &'static MsgDef = &ROBOT_COMMAND;
+}
+
+/// `comanip_msgs/msg/ImpedanceStep`: the admittance rendered during one plan step (eq. 4).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ImpedanceStep {
+    /// Force reference `f_r`, N and N m, control frame.
+    pub force_reference: Wrench,
+    /// Virtual mass per axis (x, y, z, rx, ry, rz), kg and kg m^2.
+    pub mass: [f64; 6],
+    /// Virtual damping per axis, N s/m and N m s/rad.
+    pub damping: [f64; 6],
+}
+
+impl Validate for ImpedanceStep {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.force_reference
+            .validate()
+            .map_err(|e| e.within("force_reference"))?;
+        for (i, &m) in self.mass.iter().enumerate() {
+            finite(&format!("mass[{i}]"), m)?;
+            if m <= 0.0 {
+                return Err(ValidationError::new(
+                    format!("mass[{i}]"),
+                    format!("{m} is not positive"),
+                ));
+            }
+        }
+        for (i, &d) in self.damping.iter().enumerate() {
+            finite(&format!("damping[{i}]"), d)?;
+            if d < 0.0 {
+                return Err(ValidationError::new(
+                    format!("damping[{i}]"),
+                    format!("{d} is negative"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `comanip_msgs/msg/PlannedTrajectory`: the planner's mean trajectory for one mode, with its variance.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlannedTrajectory {
+    /// Name of the mode (human goal).
+    pub mode: String,
+    /// Belief in this mode when the plan was made.
+    pub belief: f64,
+    /// Mean position per step, m.
+    pub position: Vec<Point>,
+    /// Variance of x, y, z per step, m^2.
+    pub position_variance: Vec<Vector3>,
+}
+
+impl Validate for PlannedTrajectory {
+    fn validate(&self) -> Result<(), ValidationError> {
+        string("mode", &self.mode)?;
+        in_range("belief", self.belief, 0.0, 1.0)?;
+        length("position", self.position.len(), MAX_PLAN_STEPS + 1)?;
+        if self.position_variance.len() != self.position.len() {
+            return Err(ValidationError::new(
+                "position_variance",
+                format!(
+                    "{} entries for {} positions",
+                    self.position_variance.len(),
+                    self.position.len()
+                ),
+            ));
+        }
+        for (i, p) in self.position.iter().enumerate() {
+            p.validate().map_err(|e| e.within(&format!("position[{i}]")))?;
+        }
+        for (i, v) in self.position_variance.iter().enumerate() {
+            v.validate()
+                .map_err(|e| e.within(&format!("position_variance[{i}]")))?;
+            if v.x < 0.0 || v.y < 0.0 || v.z < 0.0 {
+                return Err(ValidationError::new(
+                    format!("position_variance[{i}]"),
+                    "negative variance",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Outcome of a planner solve, as in clarabel: a status, not an error.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize_repr, Deserialize_repr)]
+#[repr(u8)]
+pub enum SolverStatus {
+    /// Converged to the tolerance.
+    #[default]
+    Converged = 0,
+    /// Stopped at the iteration limit (real-time iteration always ends here or converged).
+    IterationLimit = 1,
+    /// A constraint could not be met and was softened (its slack is non-zero).
+    Softened = 2,
+    /// The solve failed; the plan is the previous one shifted and clamped into the bounds.
+    Failed = 3,
+}
+
+/// `comanip_msgs/msg/ImpedancePlan`: force reference and admittance over the horizon (eqs. 13-20).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ImpedancePlan {
+    /// Stamp: the time of the state the plan was computed for; step k applies from stamp + k * step_dt.
+    pub header: Header,
+    /// Increases by one per plan from one planner.
+    pub plan_id: u64,
+    /// Duration of each step, s.
+    pub step_dt: f64,
+    /// The plan may be applied until stamp + valid_for, s.
+    pub valid_for: f64,
+    /// Outcome of the solve.
+    pub solver_status: SolverStatus,
+    /// Wall time of the solve, s.
+    pub solve_time: f64,
+    /// SQP iterations of the solve.
+    pub sqp_iterations: u32,
+    /// QP iterations summed over the SQP iterations.
+    pub qp_iterations: u32,
+    /// Final objective value.
+    pub objective: f64,
+    /// The steps, at least one.
+    pub steps: Vec<ImpedanceStep>,
+    /// The predicted mean trajectory per mode (may be empty).
+    pub trajectories: Vec<PlannedTrajectory>,
+}
+
+impl Validate for ImpedancePlan {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        in_range("step_dt", self.step_dt, 1e-4, 10.0)?;
+        in_range("valid_for", self.valid_for, 0.0, 60.0)?;
+        in_range("solve_time", self.solve_time, 0.0, 3600.0)?;
+        finite("objective", self.objective)?;
+        if self.steps.is_empty() {
+            return Err(ValidationError::new("steps", "a plan needs at least one step"));
+        }
+        length("steps", self.steps.len(), MAX_PLAN_STEPS)?;
+        for (i, s) in self.steps.iter().enumerate() {
+            s.validate().map_err(|e| e.within(&format!("steps[{i}]")))?;
+        }
+        length("trajectories", self.trajectories.len(), MAX_MODES)?;
+        for (i, t) in self.trajectories.iter().enumerate() {
+            t.validate()
+                .map_err(|e| e.within(&format!("trajectories[{i}]")))?;
+        }
+        Ok(())
+    }
+}
+
+impl Message for ImpedancePlan {
+    const DEF: &'static MsgDef = &IMPEDANCE_PLAN;
+}
+
+/// `comanip_msgs/msg/Belief`: the belief over the human's goals (eq. 12, corrected).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Belief {
+    /// Time of the force sample the belief includes.
+    pub header: Header,
+    /// Mode (goal) names.
+    pub modes: Vec<String>,
+    /// Posterior probability per mode, summing to 1.
+    pub probabilities: Vec<f64>,
+    /// Log-likelihood of the latest force sample per mode.
+    pub log_likelihoods: Vec<f64>,
+    /// False when the force was below the gate and the belief was carried over.
+    pub updated: bool,
+}
+
+impl Validate for Belief {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        length("modes", self.modes.len(), MAX_MODES)?;
+        for (i, m) in self.modes.iter().enumerate() {
+            string(&format!("modes[{i}]"), m)?;
+        }
+        let n = self.modes.len();
+        for (field, len) in [
+            ("probabilities", self.probabilities.len()),
+            ("log_likelihoods", self.log_likelihoods.len()),
+        ] {
+            if len != n {
+                return Err(ValidationError::new(
+                    field,
+                    format!("{len} entries for {n} modes"),
+                ));
+            }
+        }
+        for (i, &p) in self.probabilities.iter().enumerate() {
+            in_range(&format!("probabilities[{i}]"), p, 0.0, 1.0)?;
+        }
+        if n > 0 {
+            let sum: f64 = self.probabilities.iter().sum();
+            if (sum - 1.0).abs() > 1e-6 {
+                return Err(ValidationError::new(
+                    "probabilities",
+                    format!("sum {sum} is not 1"),
+                ));
+            }
+        }
+        // Log-likelihoods may be -inf for an impossible sample, never NaN or +inf.
+        for (i, &l) in self.log_likelihoods.iter().enumerate() {
+            if l.is_nan() || l == f64::INFINITY {
+                return Err(ValidationError::new(
+                    format!("log_likelihoods[{i}]"),
+                    format!("{l} is not allowed"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Message for Belief {
+    const DEF: &'static MsgDef = &BELIEF;
+}
+
+/// `comanip_msgs/msg/Ergonomics`: the human arm model at the tool (eqs. 10-11, 15).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Ergonomics {
+    /// Time of the robot state it was computed from.
+    pub header: Header,
+    /// Shoulder rotations q1..q3 and elbow q4, rad.
+    pub joint_angles: [f64; 4],
+    /// Joint torques, N m.
+    pub joint_torques: [f64; 4],
+    /// sqrt(det(J J^T)), m^3.
+    pub manipulability: f64,
+    /// Ergonomic cost tau^T Q tau.
+    pub cost: f64,
+    /// Shoulder position, m.
+    pub shoulder: Point,
+    /// Elbow position, m.
+    pub elbow: Point,
+    /// Hand position, m.
+    pub hand: Point,
+    /// False when the tool is out of reach.
+    pub reachable: bool,
+}
+
+impl Validate for Ergonomics {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        all_finite("joint_angles", &self.joint_angles)?;
+        all_finite("joint_torques", &self.joint_torques)?;
+        finite("manipulability", self.manipulability)?;
+        finite("cost", self.cost)?;
+        self.shoulder.validate().map_err(|e| e.within("shoulder"))?;
+        self.elbow.validate().map_err(|e| e.within("elbow"))?;
+        self.hand.validate().map_err(|e| e.within("hand"))
+    }
+}
+
+impl Message for Ergonomics {
+    const DEF: &'static MsgDef = &ERGONOMICS;
+}
+
+/// `comanip_msgs/msg/LoopTiming`: statistics of a periodic loop over the last reporting window.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct LoopTiming {
+    /// Median period, us.
+    pub period_p50_us: f64,
+    /// 99th percentile of the period, us.
+    pub period_p99_us: f64,
+    /// Longest period, us.
+    pub period_max_us: f64,
+    /// Ticks that started later than the tolerance allows.
+    pub overruns: u64,
+    /// Median compute time per tick, us.
+    pub compute_p50_us: f64,
+    /// 99th percentile of the compute time, us.
+    pub compute_p99_us: f64,
+}
+
+impl Validate for LoopTiming {
+    fn validate(&self) -> Result<(), ValidationError> {
+        all_finite(
+            "",
+            &[
+                self.period_p50_us,
+                self.period_p99_us,
+                self.period_max_us,
+                self.compute_p50_us,
+                self.compute_p99_us,
+            ],
+        )
+    }
+}
+
+/// The driver's operating mode.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize_repr, Deserialize_repr)]
+#[repr(u8)]
+pub enum DriverMode {
+    /// Not commanding yet (waiting for robot state and wrench).
+    #[default]
+    Idle = 0,
+    /// Rendering the planner's impedance plan.
+    Mpc = 1,
+    /// No valid plan: ramping to the safe impedance and zero force reference.
+    Fallback = 2,
+    /// The wrench is stale or invalid: holding position.
+    Hold = 3,
+    /// The robot state is stale: not commanding.
+    Stopped = 4,
+}
+
+/// `comanip_msgs/msg/DriverStatus`: what the 1 kHz admittance driver is doing and why.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DriverStatus {
+    /// Time of the report.
+    pub header: Header,
+    /// Operating mode.
+    pub mode: DriverMode,
+    /// Plan being rendered (0 when none).
+    pub active_plan_id: u64,
+    /// Mass rendered now per axis.
+    pub mass: [f64; 6],
+    /// Damping rendered now per axis.
+    pub damping: [f64; 6],
+    /// Force reference rendered now.
+    pub force_reference: Wrench,
+    /// Faults active now.
+    pub faults: Vec<String>,
+    /// Loop ticks since start.
+    pub ticks: u64,
+    /// Plans accepted.
+    pub plans_accepted: u64,
+    /// Plans rejected.
+    pub plans_rejected: u64,
+    /// Why plans were rejected.
+    pub reject_reasons: Vec<String>,
+    /// How often, per reason.
+    pub reject_counts: Vec<u64>,
+    /// Ticks with a stale wrench.
+    pub wrench_stale: u64,
+    /// Ticks with a stale robot state.
+    pub state_stale: u64,
+    /// Ticks on which a limit (force, velocity, workspace, rate) clipped the command.
+    pub limit_hits: u64,
+    /// Loop period statistics.
+    pub timing: LoopTiming,
+}
+
+impl Validate for DriverStatus {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        all_finite("mass", &self.mass)?;
+        all_finite("damping", &self.damping)?;
+        self.force_reference
+            .validate()
+            .map_err(|e| e.within("force_reference"))?;
+        length("faults", self.faults.len(), 64)?;
+        for (i, f) in self.faults.iter().enumerate() {
+            string(&format!("faults[{i}]"), f)?;
+        }
+        length("reject_reasons", self.reject_reasons.len(), 64)?;
+        if self.reject_counts.len() != self.reject_reasons.len() {
+            return Err(ValidationError::new(
+                "reject_counts",
+                "length differs from reject_reasons",
+            ));
+        }
+        for (i, r) in self.reject_reasons.iter().enumerate() {
+            string(&format!("reject_reasons[{i}]"), r)?;
+        }
+        self.timing.validate().map_err(|e| e.within("timing"))
+    }
+}
+
+impl Message for DriverStatus {
+    const DEF: &'static MsgDef = &DRIVER_STATUS;
+}
+
+/// `comanip_msgs/msg/SimTruth`: what the simulator knows and a real cell would not.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SimTruth {
+    /// Simulated time.
+    pub header: Header,
+    /// Force the person applies on the tool.
+    pub human_force: Wrench,
+    /// Force the environment applies on the tool.
+    pub contact_force: Wrench,
+    /// Disturbance (for example polishing vibration) on the tool.
+    pub disturbance_force: Wrench,
+    /// Name of the person's current goal.
+    pub goal: String,
+    /// Index of the person's current goal.
+    pub goal_index: u32,
+    /// Whether the tool touches the environment.
+    pub in_contact: bool,
+    /// Penetration depth, m.
+    pub penetration: f64,
+    /// The person's shoulder position, m.
+    pub shoulder: Point,
+}
+
+impl Validate for SimTruth {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        self.human_force.validate().map_err(|e| e.within("human_force"))?;
+        self.contact_force
+            .validate()
+            .map_err(|e| e.within("contact_force"))?;
+        self.disturbance_force
+            .validate()
+            .map_err(|e| e.within("disturbance_force"))?;
+        string("goal", &self.goal)?;
+        finite("penetration", self.penetration)?;
+        self.shoulder.validate().map_err(|e| e.within("shoulder"))
+    }
+}
+
+impl Message for SimTruth {
+    const DEF: &'static MsgDef = &SIM_TRUTH;
+}
+
+/// `comanip_msgs/msg/SensingStatus`: health of the F/T sensing chain.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SensingStatus {
+    /// Time of the report.
+    pub header: Header,
+    /// Bias removed by the last tare, sensor frame.
+    pub bias: Wrench,
+    /// Samples processed.
+    pub samples: u64,
+    /// Samples rejected.
+    pub rejected: u64,
+    /// Faults active now.
+    pub faults: Vec<String>,
+}
+
+impl Validate for SensingStatus {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        self.bias.validate().map_err(|e| e.within("bias"))?;
+        length("faults", self.faults.len(), 64)?;
+        for (i, f) in self.faults.iter().enumerate() {
+            string(&format!("faults[{i}]"), f)?;
+        }
+        Ok(())
+    }
+}
+
+impl Message for SensingStatus {
+    const DEF: &'static MsgDef = &SENSING_STATUS;
+}
+
+/// `comanip_msgs/msg/TareRequest`: asks sensing to take the next samples' mean as the new bias.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TareRequest {
+    /// Time of the request.
+    pub header: Header,
+    /// Number of samples to average (1..=10000).
+    pub samples: u32,
+}
+
+impl Validate for TareRequest {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        if !(1..=10_000).contains(&self.samples) {
+            return Err(ValidationError::new(
+                "samples",
+                format!("{} is outside [1, 10000]", self.samples),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Message for TareRequest {
+    const DEF: &'static MsgDef = &TARE_REQUEST;
+}
