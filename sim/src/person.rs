@@ -1,0 +1,258 @@
+//! The person: a hand on the tool pulling towards the current goal like a spring-damper (arm
+//! impedance), saturated, with a smooth onset, low-pass noise and scripted goal switches.
+
+use std::sync::Arc;
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::math::{V3, add, clamp_norm, norm, scale, sub};
+use crate::scenario::{Behaviour, DT, PersonConfig};
+
+/// A goal as realised in this trial (after the seeded variation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Goal {
+    /// Name from the scenario.
+    pub name: Arc<str>,
+    /// Hand waypoints, world frame, m; the last one is the goal position.
+    pub waypoints: Vec<[f64; 3]>,
+}
+
+/// A straight minimum-jerk segment of the demonstration attractor.
+#[derive(Debug, Clone, Copy)]
+struct Segment {
+    from: V3,
+    to: V3,
+    start_s: f64,
+    duration_s: f64,
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct Person {
+    cfg: PersonConfig,
+    goals: Vec<Goal>,
+    schedule: Vec<(f64, usize)>,
+    next_switch: usize,
+    goal: usize,
+    waypoint: usize,
+    segment: Option<Segment>,
+    attractor: V3,
+    attractor_vel: V3,
+    noise: V3,
+    noise_pole: f64,
+    shoulder: V3,
+    rng: ChaCha8Rng,
+}
+
+/// What the person does in one step.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PersonSample {
+    pub force: V3,
+    pub attractor: V3,
+    pub shoulder: V3,
+}
+
+/// Raised-cosine envelope: 0 before `start`, 1 after `start + ramp`, and back down after `release`.
+pub(crate) fn envelope(t: f64, start: f64, ramp: f64, release: Option<f64>) -> f64 {
+    let up = smooth_step(t, start, ramp);
+    match release {
+        Some(r) => up * (1.0 - smooth_step(t, r, ramp)),
+        None => up,
+    }
+}
+
+fn smooth_step(t: f64, start: f64, ramp: f64) -> f64 {
+    if t <= start {
+        0.0
+    } else if ramp <= 0.0 || t >= start + ramp {
+        1.0
+    } else {
+        0.5 - 0.5 * (std::f64::consts::PI * (t - start) / ramp).cos()
+    }
+}
+
+/// Minimum-jerk profile s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and its derivative.
+fn min_jerk(tau: f64) -> (f64, f64) {
+    let tau = tau.clamp(0.0, 1.0);
+    let t2 = tau * tau;
+    let t3 = t2 * tau;
+    (
+        t3 * (10.0 - 15.0 * tau + 6.0 * t2),
+        30.0 * t2 * (1.0 - 2.0 * tau + t2),
+    )
+}
+
+impl Person {
+    /// `goal_rng` draws the per-trial goal variation, `noise_rng` the force noise.
+    pub(crate) fn new(cfg: &PersonConfig, goal_rng: &mut ChaCha8Rng, noise_rng: ChaCha8Rng) -> Self {
+        let goals: Vec<Goal> = cfg
+            .goals
+            .iter()
+            .map(|g| {
+                let mut shift = [0.0; 3];
+                for (s, v) in shift.iter_mut().zip(g.variation_m) {
+                    *s = if v > 0.0 { goal_rng.random_range(-v..=v) } else { 0.0 };
+                }
+                Goal {
+                    name: Arc::from(g.name.as_str()),
+                    waypoints: g.waypoints_m.iter().map(|w| add(*w, shift)).collect(),
+                }
+            })
+            .collect();
+        let index = |name: &str| goals.iter().position(|g| &*g.name == name).unwrap_or(0);
+        let schedule: Vec<(f64, usize)> =
+            cfg.schedule.iter().map(|s| (s.at_s, index(&s.goal))).collect();
+        Self {
+            cfg: cfg.clone(),
+            goals,
+            schedule,
+            next_switch: 0,
+            goal: 0,
+            waypoint: 0,
+            segment: None,
+            attractor: cfg.shoulder_m,
+            attractor_vel: [0.0; 3],
+            noise: [0.0; 3],
+            noise_pole: (-2.0 * std::f64::consts::PI * cfg.noise_bandwidth_hz * DT).exp(),
+            shoulder: cfg.shoulder_m,
+            rng: noise_rng,
+        }
+    }
+
+    pub(crate) fn goals(&self) -> &[Goal] {
+        &self.goals
+    }
+
+    pub(crate) fn goal_index(&self) -> usize {
+        self.goal
+    }
+
+    pub(crate) fn goal_name(&self) -> &Arc<str> {
+        &self.goals[self.goal].name
+    }
+
+    /// Plans the demonstration path from `from` through the current goal's waypoints.
+    fn plan_from(&mut self, from: V3, t: f64) {
+        self.waypoint = 0;
+        self.segment = Some(self.segment_to(from, 0, t));
+    }
+
+    fn segment_to(&self, from: V3, waypoint: usize, t: f64) -> Segment {
+        let to = self.goals[self.goal].waypoints[waypoint];
+        // Min-jerk peak speed is 1.875 x the mean; slow the mean so the peak is `speed_m_s`.
+        let duration = (1.875 * norm(sub(to, from)) / self.cfg.speed_m_s).max(0.05);
+        Segment {
+            from,
+            to,
+            start_s: t,
+            duration_s: duration,
+        }
+    }
+
+    /// Hand force at time `t` given the hand's position and velocity (world frame).
+    pub(crate) fn step(&mut self, t: f64, hand: V3, hand_vel: V3) -> PersonSample {
+        let started = t >= self.cfg.start_s;
+        while self.next_switch < self.schedule.len() && self.schedule[self.next_switch].0 <= t {
+            self.goal = self.schedule[self.next_switch].1;
+            self.next_switch += 1;
+            self.waypoint = 0;
+            if started && self.cfg.behaviour == Behaviour::Demonstrate {
+                self.plan_from(self.attractor, t);
+            }
+        }
+        if !started {
+            // Not yet engaged: the hand rests on the tool.
+            self.attractor = hand;
+            self.attractor_vel = [0.0; 3];
+        } else {
+            match self.cfg.behaviour {
+                Behaviour::Pull => self.pull(hand),
+                Behaviour::Demonstrate => self.demonstrate(t, hand),
+            }
+        }
+
+        let spring = scale(sub(self.attractor, hand), self.cfg.stiffness_n_per_m);
+        let damper = scale(sub(self.attractor_vel, hand_vel), self.cfg.damping_ns_per_m);
+        let force = clamp_norm(add(spring, damper), self.cfg.max_force_n);
+
+        // First-order low-pass noise with stationary standard deviation `noise_n`.
+        let gain = self.cfg.noise_n * (1.0 - self.noise_pole * self.noise_pole).sqrt();
+        for n in &mut self.noise {
+            let w: f64 = self.rng.sample(StandardNormal);
+            *n = self.noise_pole * *n + gain * w;
+        }
+        let gate = envelope(t, self.cfg.start_s, self.cfg.onset_s, self.cfg.release_s);
+        let force = scale(add(force, self.noise), gate);
+
+        self.update_shoulder(hand);
+        PersonSample {
+            force,
+            attractor: self.attractor,
+            shoulder: self.shoulder,
+        }
+    }
+
+    fn pull(&mut self, hand: V3) {
+        let waypoints = &self.goals[self.goal].waypoints;
+        if self.waypoint + 1 < waypoints.len()
+            && norm(sub(waypoints[self.waypoint], hand)) < self.cfg.waypoint_tolerance_m
+        {
+            self.waypoint += 1;
+        }
+        self.attractor = waypoints[self.waypoint];
+        self.attractor_vel = [0.0; 3];
+    }
+
+    fn demonstrate(&mut self, t: f64, hand: V3) {
+        if self.segment.is_none() {
+            self.plan_from(hand, t);
+        }
+        let Some(seg) = self.segment else {
+            return;
+        };
+        let tau = (t - seg.start_s) / seg.duration_s;
+        let (s, ds) = min_jerk(tau);
+        let delta = sub(seg.to, seg.from);
+        self.attractor = add(seg.from, scale(delta, s));
+        self.attractor_vel = if tau < 1.0 {
+            scale(delta, ds / seg.duration_s)
+        } else {
+            [0.0; 3]
+        };
+        let last = self.goals[self.goal].waypoints.len() - 1;
+        if tau >= 1.0 && self.waypoint < last {
+            self.waypoint += 1;
+            self.segment = Some(self.segment_to(seg.to, self.waypoint, t));
+        }
+    }
+
+    /// The person steps along when the hand gets beyond 95 % of the arm's reach (horizontally).
+    fn update_shoulder(&mut self, hand: V3) {
+        let reach = 0.95 * (self.cfg.upper_arm_m + self.cfg.lower_arm_m);
+        let d = sub(hand, self.shoulder);
+        let dz = d[2];
+        let horizontal = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let max_h = (reach * reach - dz * dz).max(0.0).sqrt();
+        if horizontal > max_h && horizontal > 0.0 {
+            let k = (horizontal - max_h) / horizontal;
+            self.shoulder[0] += d[0] * k;
+            self.shoulder[1] += d[1] * k;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn envelope_is_smooth_and_bounded() {
+        assert_eq!(envelope(0.0, 1.0, 0.5, None), 0.0);
+        assert!((envelope(1.25, 1.0, 0.5, None) - 0.5).abs() < 1e-12);
+        assert_eq!(envelope(2.0, 1.0, 0.5, None), 1.0);
+        assert_eq!(envelope(3.0, 1.0, 0.5, Some(2.0)), 0.0);
+        let (s, ds) = min_jerk(0.5);
+        assert!((s - 0.5).abs() < 1e-12 && (ds - 1.875).abs() < 1e-12);
+    }
+}
