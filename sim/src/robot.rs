@@ -93,6 +93,9 @@ pub(crate) struct Servo {
     ref_q: Quat,
     ref_w: V3,
     ref_alpha: V3,
+    /// The reference one step earlier: the body state is compared with the reference at the
+    /// same instant, and the feedforward acceleration carries both to the next one.
+    prev: RobotState,
 }
 
 impl Servo {
@@ -124,12 +127,19 @@ impl Servo {
             ref_q: q_normalize(orientation),
             ref_w: [0.0; 3],
             ref_alpha: [0.0; 3],
+            prev: RobotState {
+                position,
+                orientation: q_normalize(orientation),
+                linear_velocity: [0.0; 3],
+                angular_velocity: [0.0; 3],
+            },
         }
     }
 
     /// Takes this step's command and advances the reference model by one step.
     pub(crate) fn update(&mut self, command: &RobotCommand) {
         let c = self.delay.push(*command);
+        self.prev = self.reference();
         let w2 = self.omega * self.omega;
         let two_zw = 2.0 * self.zeta * self.omega;
 
@@ -162,10 +172,10 @@ impl Servo {
         let force = add(
             add(
                 scale(self.ref_acc, self.mass),
-                scale(sub(self.ref_pos, state.position), self.kp),
+                scale(sub(self.prev.position, state.position), self.kp),
             ),
             add(
-                scale(sub(self.ref_vel, state.linear_velocity), self.kd),
+                scale(sub(self.prev.linear_velocity, state.linear_velocity), self.kd),
                 scale(gravity, -self.mass),
             ),
         );
@@ -179,12 +189,12 @@ impl Servo {
                 self.inertia[2] * alpha_body[2],
             ],
         );
-        let err = q_log(q_mul(self.ref_q, q_conj(q)));
+        let err = q_log(q_mul(self.prev.orientation, q_conj(q)));
         let torque = add(
             feedforward,
             add(
                 scale(err, self.kp_rot),
-                scale(sub(self.ref_w, state.angular_velocity), self.kd_rot),
+                scale(sub(self.prev.angular_velocity, state.angular_velocity), self.kd_rot),
             ),
         );
         (force, torque)
