@@ -1,0 +1,173 @@
+//! Every analytic derivative of the GP part against central finite differences: the likelihood gradient
+//! w.r.t. the hyperparameters (fitting, section 3.1.1) and the prediction's pose derivatives (eq. 2).
+
+use comanip_models::{
+    ForceModel, ForcePrediction, GpForceModel, HingeSide, Hyperparameters, MeanFunction, NllData, ScalarGp,
+    SplitMix64, negative_log_likelihood, negative_log_likelihood_profiled,
+};
+
+fn data(rng: &mut SplitMix64, d: usize, m: usize) -> (Vec<f64>, Vec<f64>) {
+    let x: Vec<f64> = (0..m * d).map(|_| 0.3 * rng.next_f64() - 0.15).collect();
+    let y: Vec<f64> = x
+        .chunks(d)
+        .map(|p| 5.0 * (10.0 * p[0]).sin() + 800.0 * (-0.02 - p[d - 1]).max(0.0) + rng.next_normal())
+        .collect();
+    (x, y)
+}
+
+fn hinge(input: usize, side: HingeSide) -> MeanFunction {
+    MeanFunction::Hinge { input, side, c1: 1.5, c2: 700.0, c3: -0.02 }
+}
+
+fn set_c(mean: &MeanFunction, c1n: f64, c2n: f64) -> MeanFunction {
+    match *mean {
+        MeanFunction::Hinge { input, side, c3, .. } => MeanFunction::Hinge { input, side, c1: c1n, c2: c2n, c3 },
+        MeanFunction::Zero => MeanFunction::Zero,
+    }
+}
+
+#[test]
+fn nll_gradient_matches_finite_differences() {
+    let mut rng = SplitMix64::new(3);
+    for (d, mean) in [
+        (3, MeanFunction::Zero),
+        (3, hinge(2, HingeSide::Below)),
+        (6, hinge(5, HingeSide::Above)),
+        (6, MeanFunction::Zero),
+    ] {
+        let (x, y) = data(&mut rng, d, 30);
+        let data = NllData::new(d, x, y).unwrap();
+        let mut theta: Vec<f64> = (0..d).map(|k| (0.08 + 0.03 * k as f64).ln()).collect();
+        theta.push(1.3f64.ln());
+        theta.push(0.7f64.ln());
+        let v = negative_log_likelihood(&data, &theta, &mean).unwrap();
+        for i in 0..theta.len() {
+            let h = 1e-6;
+            let mut tp = theta.clone();
+            tp[i] += h;
+            let mut tm = theta.clone();
+            tm[i] -= h;
+            let fd = (negative_log_likelihood(&data, &tp, &mean).unwrap().nll
+                - negative_log_likelihood(&data, &tm, &mean).unwrap().nll)
+                / (2.0 * h);
+            assert!((fd - v.grad[i]).abs() <= 1e-6 * fd.abs().max(1.0), "d={d} theta[{i}]: {} vs fd {fd}", v.grad[i]);
+        }
+        if let MeanFunction::Hinge { c1, c2, .. } = mean {
+            assert_eq!(v.grad.len(), d + 4);
+            for (i, h) in [(0usize, 1e-5), (1, 1e-2)] {
+                let (p, m) = if i == 0 { ((c1 + h, c2), (c1 - h, c2)) } else { ((c1, c2 + h), (c1, c2 - h)) };
+                let fp = negative_log_likelihood(&data, &theta, &set_c(&mean, p.0, p.1)).unwrap().nll;
+                let fm = negative_log_likelihood(&data, &theta, &set_c(&mean, m.0, m.1)).unwrap().nll;
+                let fd = (fp - fm) / (2.0 * h);
+                let g = v.grad[d + 2 + i];
+                assert!((fd - g).abs() <= 1e-5 * fd.abs().max(1.0), "d={d} c{}: {g} vs fd {fd}", i + 1);
+            }
+        }
+    }
+}
+
+#[test]
+fn profiled_nll_is_the_optimum_over_c_and_its_gradient_is_exact() {
+    let mut rng = SplitMix64::new(11);
+    let (x, y) = data(&mut rng, 3, 40);
+    let data = NllData::new(3, x, y).unwrap();
+    let theta = vec![0.1f64.ln(), 0.1f64.ln(), 0.1f64.ln(), 0.0, 1.0f64.ln()];
+    let mean = hinge(2, HingeSide::Below);
+    let p = negative_log_likelihood_profiled(&data, &theta, &mean).unwrap();
+    // At the profiled c the full gradient w.r.t. c vanishes and the value is not beaten by nearby c.
+    let full = negative_log_likelihood(&data, &theta, &set_c(&mean, p.c[0], p.c[1])).unwrap();
+    assert!((full.nll - p.nll).abs() < 1e-9);
+    assert!(full.grad[5].abs() < 1e-6 && full.grad[6].abs() < 1e-6 * p.c[1].abs().max(1.0), "{:?}", full.grad);
+    for (dc1, dc2) in [(0.1, 0.0), (-0.1, 0.0), (0.0, 10.0), (0.0, -10.0)] {
+        let other = negative_log_likelihood(&data, &theta, &set_c(&mean, p.c[0] + dc1, p.c[1] + dc2)).unwrap();
+        assert!(other.nll > p.nll);
+    }
+    for i in 0..theta.len() {
+        let h = 1e-6;
+        let mut tp = theta.clone();
+        tp[i] += h;
+        let mut tm = theta.clone();
+        tm[i] -= h;
+        let fd = (negative_log_likelihood_profiled(&data, &tp, &mean).unwrap().nll
+            - negative_log_likelihood_profiled(&data, &tm, &mean).unwrap().nll)
+            / (2.0 * h);
+        assert!((fd - p.grad[i]).abs() <= 1e-6 * fd.abs().max(1.0), "theta[{i}]: {} vs fd {fd}", p.grad[i]);
+    }
+}
+
+fn model(rng: &mut SplitMix64, d: usize, m: usize) -> GpForceModel {
+    let (x, _) = data(rng, d, m);
+    let mut gps = Vec::new();
+    for j in 0..d.min(3) {
+        let y: Vec<f64> = x.chunks(d).map(|p| 4.0 * (9.0 * p[j]).cos() + p[0] * 20.0 + rng.next_normal()).collect();
+        let hyper = Hyperparameters {
+            length_scales: (0..d).map(|k| 0.06 + 0.02 * ((k + j) % 3) as f64).collect(),
+            signal_variance: 2.0 + j as f64,
+            noise_variance: 0.5,
+        };
+        let mean = if j == 1 { hinge(d - 1, HingeSide::Below) } else { MeanFunction::Zero };
+        gps.push(ScalarGp::new(d, x.clone(), y, hyper, mean).unwrap());
+    }
+    GpForceModel::new("m", gps).unwrap()
+}
+
+#[test]
+fn prediction_derivatives_match_finite_differences() {
+    let mut rng = SplitMix64::new(5);
+    for d in [3usize, 6] {
+        let model = model(&mut rng, d, 40);
+        let o = model.output_dim();
+        let mut out = ForcePrediction::zeros(d, o);
+        let (mut op, mut om) = (out, out);
+        for _ in 0..20 {
+            let x: Vec<f64> = (0..d).map(|_| 0.3 * rng.next_f64() - 0.15).collect();
+            // Keep clear of the hinge's kink, where the mean is not differentiable.
+            if (x[d - 1] + 0.02).abs() < 1e-3 {
+                continue;
+            }
+            model.predict_into(&x, &mut out);
+            for j in 0..d {
+                let h = 1e-6;
+                let mut xp = x.clone();
+                xp[j] += h;
+                let mut xm = x.clone();
+                xm[j] -= h;
+                model.predict_into(&xp, &mut op);
+                model.predict_into(&xm, &mut om);
+                for i in 0..o {
+                    let fd_mean = (op.mean[i] - om.mean[i]) / (2.0 * h);
+                    let fd_var = (op.variance[i] - om.variance[i]) / (2.0 * h);
+                    let tol = |v: f64| 1e-5 * v.abs().max(1.0);
+                    assert!((fd_mean - out.mean_grad[i][j]).abs() < tol(fd_mean), "d={d} dmean{i}/dx{j}");
+                    assert!((fd_var - out.variance_grad[i][j]).abs() < tol(fd_var), "d={d} dvar{i}/dx{j}");
+                    for k in 0..d {
+                        let fd_h = (op.mean_grad[i][k] - om.mean_grad[i][k]) / (2.0 * h);
+                        assert!(
+                            (fd_h - out.mean_hessian[i][j][k]).abs() < 1e-4 * fd_h.abs().max(1.0),
+                            "d={d} d2mean{i}/dx{j}dx{k}: {} vs fd {fd_h}",
+                            out.mean_hessian[i][j][k]
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn variance_reverts_to_signal_variance_far_from_data_and_shrinks_near_it() {
+    let mut rng = SplitMix64::new(9);
+    let model = model(&mut rng, 3, 30);
+    let far = model.try_predict(&[5.0, 5.0, 5.0]).unwrap();
+    let near = model.try_predict(&model.dims()[0].inputs()[0..3]).unwrap();
+    for i in 0..3 {
+        let sf2 = model.dims()[i].hyperparameters().signal_variance;
+        assert!((far.variance[i] - sf2).abs() < 1e-12);
+        assert!(near.variance[i] < 0.5 * sf2);
+    }
+    assert!(model.try_predict(&[0.0, 0.0]).is_err());
+    assert!(model.try_predict(&[0.0, f64::NAN, 0.0]).is_err());
+    let mut out = ForcePrediction::zeros(3, 3);
+    model.predict_into(&[0.0], &mut out);
+    assert!(out.mean[0].is_nan());
+}
