@@ -45,7 +45,7 @@ pub struct SimBenchReport {
     pub peg_in_hole_realtime_factor: f64,
     /// Slowest of the above.
     pub min_realtime_factor: f64,
-    /// Median wall time of one step over all scenarios' medians (the slowest), us.
+    /// Wall time of one step in the slowest scenario (median run), us.
     pub max_step_us: f64,
     /// Simulated time per run, s.
     pub simulated_s: f64,
@@ -60,7 +60,11 @@ impl std::fmt::Display for SimBenchReport {
             "sim benchmark: {} s simulated per run, median of {} runs, 1 kHz lockstep",
             self.simulated_s, self.repeats
         )?;
-        writeln!(f, "{:<18} {:>16} {:>10}", "scenario", "realtime factor", "us/step")?;
+        writeln!(
+            f,
+            "{:<18} {:>16} {:>10}",
+            "scenario", "realtime factor", "us/step"
+        )?;
         for (name, rtf) in [
             ("contact-soft", self.contact_soft_realtime_factor),
             ("contact-variance", self.contact_variance_realtime_factor),
@@ -71,7 +75,11 @@ impl std::fmt::Display for SimBenchReport {
         ] {
             writeln!(f, "{name:<18} {rtf:>15.1}x {:>10.2}", 1e3 / rtf)?;
         }
-        write!(f, "{:<18} {:>15.1}x (goal >= 50x)", "slowest", self.min_realtime_factor)
+        write!(
+            f,
+            "{:<18} {:>15.1}x (goal >= 50x)",
+            "slowest", self.min_realtime_factor
+        )
     }
 }
 
@@ -142,24 +150,32 @@ pub fn run_bench(config: &BenchConfig) -> Result<SimBenchReport, SimError> {
     let simulated_s = config.simulated_s.clamp(0.01, 3600.0);
     let repeats = config.repeats.max(1);
     let steps = (simulated_s / DT).round() as u64;
-    let mut factors = Vec::new();
+    let mut factors: Vec<(&str, f64)> = Vec::new();
     for name in Scenario::builtin_names() {
         let scenario = Scenario::builtin(name)?;
         let mut walls = Vec::with_capacity(repeats);
+        // One discarded warm-up run (page faults, caches, CPU clock).
+        run_once(&scenario, steps.min(500))?;
         for _ in 0..repeats {
             walls.push(run_once(&scenario, steps)?);
         }
         let wall = median(walls);
-        factors.push(steps as f64 * DT / wall.max(1e-12));
+        factors.push((name, steps as f64 * DT / wall.max(1e-12)));
     }
-    let min = factors.iter().copied().fold(f64::INFINITY, f64::min);
+    let min = factors.iter().map(|(_, f)| *f).fold(f64::INFINITY, f64::min);
+    let get = |name: &str| {
+        factors
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or(f64::NAN, |(_, f)| *f)
+    };
     Ok(SimBenchReport {
-        contact_soft_realtime_factor: factors[0],
-        contact_variance_realtime_factor: factors[1],
-        contact_stiff_realtime_factor: factors[2],
-        rail_realtime_factor: factors[3],
-        polishing_realtime_factor: factors[4],
-        peg_in_hole_realtime_factor: factors[5],
+        contact_soft_realtime_factor: get("contact-soft"),
+        contact_variance_realtime_factor: get("contact-variance"),
+        contact_stiff_realtime_factor: get("contact-stiff"),
+        rail_realtime_factor: get("rail"),
+        polishing_realtime_factor: get("polishing"),
+        peg_in_hole_realtime_factor: get("peg-in-hole"),
         min_realtime_factor: min,
         max_step_us: 1e3 / min,
         simulated_s,

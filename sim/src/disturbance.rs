@@ -56,7 +56,11 @@ impl Polishing {
     pub(crate) fn new(cfg: &DisturbanceConfig, mut rng: ChaCha8Rng) -> Self {
         let axis = cfg.axis;
         // Any vector not parallel to the axis gives the plane of rotation.
-        let helper = if axis[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+        let helper = if axis[0].abs() < 0.9 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
         let e1 = cross(axis, helper);
         let e1 = scale(e1, 1.0 / norm(e1));
         let e2 = cross(axis, e1);

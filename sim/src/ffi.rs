@@ -98,14 +98,8 @@ impl BulletWorld {
         stiffness: f64,
         damping: f64,
     ) {
-        self.pin().add_static_box(
-            half_extents,
-            position,
-            orientation,
-            friction,
-            stiffness,
-            damping,
-        );
+        self.pin()
+            .add_static_box(half_extents, position, orientation, friction, stiffness, damping);
     }
 
     pub(crate) fn add_tool_sphere(&mut self, offset: [f64; 3], radius: f64) {
@@ -137,16 +131,10 @@ impl BulletWorld {
     }
 
     pub(crate) fn tool_state(&self) -> BodyState {
-        self.inner
-            .as_ref()
-            .map(|w| w.tool_state())
-            .unwrap_or_default()
+        self.inner.as_ref().map(|w| w.tool_state()).unwrap_or_default()
     }
 
     pub(crate) fn contact(&self, dt: f64) -> ContactReadout {
-        self.inner
-            .as_ref()
-            .map(|w| w.contact(dt))
-            .unwrap_or_default()
+        self.inner.as_ref().map(|w| w.contact(dt)).unwrap_or_default()
     }
 }

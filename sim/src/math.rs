@@ -81,7 +81,11 @@ pub(crate) fn rotate_inv(q: Quat, v: V3) -> V3 {
 
 /// Rotation vector (axis times angle, shortest way) of the unit quaternion `q`.
 pub(crate) fn q_log(q: Quat) -> V3 {
-    let q = if q[3] < 0.0 { [-q[0], -q[1], -q[2], -q[3]] } else { q };
+    let q = if q[3] < 0.0 {
+        [-q[0], -q[1], -q[2], -q[3]]
+    } else {
+        q
+    };
     let s = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt();
     if s < 1e-12 {
         return [2.0 * q[0], 2.0 * q[1], 2.0 * q[2]];

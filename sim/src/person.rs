@@ -92,7 +92,11 @@ impl Person {
             .map(|g| {
                 let mut shift = [0.0; 3];
                 for (s, v) in shift.iter_mut().zip(g.variation_m) {
-                    *s = if v > 0.0 { goal_rng.random_range(-v..=v) } else { 0.0 };
+                    *s = if v > 0.0 {
+                        goal_rng.random_range(-v..=v)
+                    } else {
+                        0.0
+                    };
                 }
                 Goal {
                     name: Arc::from(g.name.as_str()),
@@ -101,8 +105,7 @@ impl Person {
             })
             .collect();
         let index = |name: &str| goals.iter().position(|g| &*g.name == name).unwrap_or(0);
-        let schedule: Vec<(f64, usize)> =
-            cfg.schedule.iter().map(|s| (s.at_s, index(&s.goal))).collect();
+        let schedule: Vec<(f64, usize)> = cfg.schedule.iter().map(|s| (s.at_s, index(&s.goal))).collect();
         Self {
             cfg: cfg.clone(),
             goals,

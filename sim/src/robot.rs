@@ -4,8 +4,8 @@
 //! `force / servo_stiffness` as on a real position-controlled arm.
 
 use crate::math::{
-    IDENTITY, Quat, V3, add, clamp_norm, q_conj, q_exp, q_log, q_mul, q_normalize, rotate,
-    rotate_inv, scale, sub,
+    IDENTITY, Quat, V3, add, clamp_norm, q_conj, q_exp, q_log, q_mul, q_normalize, rotate, rotate_inv, scale,
+    sub,
 };
 use crate::scenario::{DT, RobotConfig};
 
@@ -105,10 +105,7 @@ impl Servo {
         let omega_servo = (kp / cfg.moving_mass_kg).sqrt();
         let i_max = cfg.inertia_kg_m2.iter().copied().fold(0.0, f64::max);
         Self {
-            delay: DelayLine::new(
-                cfg.delay_ms as usize,
-                RobotCommand::hold(position, orientation),
-            ),
+            delay: DelayLine::new(cfg.delay_ms as usize, RobotCommand::hold(position, orientation)),
             omega: 2.0 * std::f64::consts::PI * cfg.bandwidth_hz,
             zeta: cfg.damping_ratio,
             max_vel: cfg.max_velocity_m_s,
@@ -156,10 +153,7 @@ impl Servo {
 
         let cq = q_normalize(c.orientation);
         let err = q_log(q_mul(cq, q_conj(self.ref_q)));
-        let alpha = add(
-            scale(err, w2),
-            scale(sub(c.angular_velocity, self.ref_w), two_zw),
-        );
+        let alpha = add(scale(err, w2), scale(sub(c.angular_velocity, self.ref_w), two_zw));
         let alpha = clamp_norm(alpha, self.max_ang_acc);
         let w = clamp_norm(add(self.ref_w, scale(alpha, DT)), self.max_ang_vel);
         self.ref_alpha = scale(sub(w, self.ref_w), 1.0 / DT);
@@ -194,7 +188,10 @@ impl Servo {
             feedforward,
             add(
                 scale(err, self.kp_rot),
-                scale(sub(self.prev.angular_velocity, state.angular_velocity), self.kd_rot),
+                scale(
+                    sub(self.prev.angular_velocity, state.angular_velocity),
+                    self.kd_rot,
+                ),
             ),
         );
         (force, torque)

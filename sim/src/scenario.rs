@@ -54,18 +54,12 @@ pub enum ScenarioError {
 
 /// The scenarios bundled with the crate: `(name, TOML text)`.
 const BUILTINS: &[(&str, &str)] = &[
-    (
-        "contact-soft",
-        include_str!("../scenarios/contact-soft.toml"),
-    ),
+    ("contact-soft", include_str!("../scenarios/contact-soft.toml")),
     (
         "contact-variance",
         include_str!("../scenarios/contact-variance.toml"),
     ),
-    (
-        "contact-stiff",
-        include_str!("../scenarios/contact-stiff.toml"),
-    ),
+    ("contact-stiff", include_str!("../scenarios/contact-stiff.toml")),
     ("rail", include_str!("../scenarios/rail.toml")),
     ("polishing", include_str!("../scenarios/polishing.toml")),
     ("peg-in-hole", include_str!("../scenarios/peg-in-hole.toml")),
@@ -437,13 +431,7 @@ impl RobotConfig {
     fn validate(&self) -> Result<(), ScenarioError> {
         range("robot.moving_mass_kg", self.moving_mass_kg, 0.1, 200.0, "kg")?;
         for (i, v) in self.inertia_kg_m2.iter().enumerate() {
-            range(
-                &format!("robot.inertia_kg_m2[{i}]"),
-                *v,
-                1e-4,
-                100.0,
-                "kg m^2",
-            )?;
+            range(&format!("robot.inertia_kg_m2[{i}]"), *v, 1e-4, 100.0, "kg m^2")?;
         }
         let kmax = self.max_servo_stiffness_n_per_m() / 1000.0;
         range(
@@ -456,7 +444,13 @@ impl RobotConfig {
         range("robot.bandwidth_hz", self.bandwidth_hz, 0.1, 80.0, "Hz")?;
         range("robot.damping_ratio", self.damping_ratio, 0.2, 3.0, "")?;
         range("robot.delay_ms", f64::from(self.delay_ms), 0.0, 200.0, "ms")?;
-        range("robot.max_velocity_m_s", self.max_velocity_m_s, 0.001, 10.0, "m/s")?;
+        range(
+            "robot.max_velocity_m_s",
+            self.max_velocity_m_s,
+            0.001,
+            10.0,
+            "m/s",
+        )?;
         range(
             "robot.max_acceleration_m_s2",
             self.max_acceleration_m_s2,
@@ -661,10 +655,8 @@ impl EnvironmentConfig {
                             reason: "all holes must share one y (one row along x)".into(),
                         });
                     }
-                    let inside = (c[0] - plate_center_m[0]).abs() + hole_half_width_m
-                        < plate_half_size_m[0]
-                        && (c[1] - plate_center_m[1]).abs() + hole_half_width_m
-                            < plate_half_size_m[1];
+                    let inside = (c[0] - plate_center_m[0]).abs() + hole_half_width_m < plate_half_size_m[0]
+                        && (c[1] - plate_center_m[1]).abs() + hole_half_width_m < plate_half_size_m[1];
                     if !inside {
                         return Err(ScenarioError::Invalid {
                             key: format!("environment.centers_m[{i}]"),
@@ -794,7 +786,13 @@ impl DisturbanceConfig {
 impl SensorConfig {
     fn validate(&self) -> Result<(), ScenarioError> {
         for i in 0..6 {
-            range(&format!("sensor.bias[{i}]"), self.bias[i], -1000.0, 1000.0, "N or Nm")?;
+            range(
+                &format!("sensor.bias[{i}]"),
+                self.bias[i],
+                -1000.0,
+                1000.0,
+                "N or Nm",
+            )?;
             range(
                 &format!("sensor.drift_per_s[{i}]"),
                 self.drift_per_s[i],

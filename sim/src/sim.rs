@@ -237,11 +237,7 @@ impl Sim {
         let human_torque = cross(r_handle, person.force);
 
         let r_tip = rotate(q, tool.tip_offset_m);
-        let disturbance = self
-            .disturbance
-            .as_mut()
-            .map(|d| d.step(t))
-            .unwrap_or([0.0; 3]);
+        let disturbance = self.disturbance.as_mut().map(|d| d.step(t)).unwrap_or([0.0; 3]);
         let disturbance_torque = cross(r_tip, disturbance);
 
         self.world.apply_tool_wrench(

@@ -45,7 +45,10 @@ fn stiff_contact_bounces_with_low_damping_only() {
     );
     assert!(losses_low >= 3, "low damping must bounce: {losses_low} losses");
     assert_eq!(losses_high, 0, "enough damping keeps contact");
-    assert!(last_high > 5.0, "the person presses on the surface: {last_high} N");
+    assert!(
+        last_high > 5.0,
+        "the person presses on the surface: {last_high} N"
+    );
 
     // The soft environment is stable even with the low damping.
     let soft = Scenario::builtin("contact-soft").expect("builtin");

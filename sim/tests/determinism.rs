@@ -85,7 +85,7 @@ fn seed_moves_the_contact_surface_in_the_variance_scenario() {
         .collect();
     println!("contact shifts over seeds 0..5: {shifts:?}");
     assert!(shifts.iter().all(|s| s.abs() <= 0.01));
-    let spread = shifts.iter().copied().fold(f64::MIN, f64::max)
-        - shifts.iter().copied().fold(f64::MAX, f64::min);
+    let spread =
+        shifts.iter().copied().fold(f64::MIN, f64::max) - shifts.iter().copied().fold(f64::MAX, f64::min);
     assert!(spread > 0.005, "positions vary between trials: {shifts:?}");
 }

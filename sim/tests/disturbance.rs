@@ -43,7 +43,10 @@ fn polishing_vibration_is_mostly_above_15_hz() {
         let x = disturbance_series(scenario.clone(), axis);
         let share = power_above(&x, 15.0);
         let rms = (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt();
-        println!("axis {axis}: rms {rms:.2} N, power above 15 Hz {:.1} %", share * 100.0);
+        println!(
+            "axis {axis}: rms {rms:.2} N, power above 15 Hz {:.1} %",
+            share * 100.0
+        );
         assert!(share > 0.9, "axis {axis}: only {share} above 15 Hz");
         assert!(rms > 0.2);
     }
@@ -60,7 +63,10 @@ fn amplitude_is_configurable_and_none_means_none() {
     let a = disturbance_series(base.clone(), 0);
     let b = disturbance_series(double, 0);
     for (x, y) in a.iter().zip(&b) {
-        assert!((2.0 * x - y).abs() < 1e-9, "twice the amplitude, same phase and noise");
+        assert!(
+            (2.0 * x - y).abs() < 1e-9,
+            "twice the amplitude, same phase and noise"
+        );
     }
     let mut none = base;
     none.disturbance = None;

@@ -12,10 +12,17 @@ fn free_person_scenario(behaviour: &str) -> Scenario {
     .expect("read");
     let start = text.find("[environment]").expect("env");
     let end = text.find("# The hand").expect("person");
-    let mut text = format!("{}[environment]\nkind = \"free\"\n\n{}", &text[..start], &text[end..]);
+    let mut text = format!(
+        "{}[environment]\nkind = \"free\"\n\n{}",
+        &text[..start],
+        &text[end..]
+    );
     // Goal 20 cm to the side and 5 cm down (hand = flange - 5 cm).
     for (from, to) in [
-        ("waypoints_m = [[0.7, 0.0, 0.36]]", "waypoints_m = [[0.5, 0.1, 0.40]]"),
+        (
+            "waypoints_m = [[0.7, 0.0, 0.36]]",
+            "waypoints_m = [[0.5, 0.1, 0.40]]",
+        ),
         ("behaviour = \"pull\"", &format!("behaviour = \"{behaviour}\"")),
     ] {
         assert!(text.contains(from));
@@ -47,7 +54,10 @@ fn run(behaviour: &str, mass: f64, damping: f64, seconds: f64) -> (f64, f64) {
 #[test]
 fn person_pulls_low_impedance_tool_to_goal() {
     let (err, peak) = run("pull", 5.0, 200.0, 8.0);
-    println!("pull: hand {:.1} mm from goal after 8 s, peak hand force {peak:.1} N", err * 1e3);
+    println!(
+        "pull: hand {:.1} mm from goal after 8 s, peak hand force {peak:.1} N",
+        err * 1e3
+    );
     assert!(err < 0.01, "hand {err} m from the goal");
     assert!(peak <= 30.0 + 2.0, "saturated near 30 N (plus noise): {peak}");
     // A stiff robot (no admittance) would not move: check the same person cannot move it far.

@@ -45,7 +45,10 @@ fn reading_is_true_forces_plus_bias_within_noise() {
                 expected[i] += t.ft_true[i];
             }
             let residual = out.ft_raw[i] - expected[i];
-            assert!(residual.is_finite() && residual.abs() < 1.0 + tol, "axis {i}: {residual}");
+            assert!(
+                residual.is_finite() && residual.abs() < 1.0 + tol,
+                "axis {i}: {residual}"
+            );
             sum[i] += residual;
             sum2[i] += residual * residual;
         }
@@ -56,7 +59,10 @@ fn reading_is_true_forces_plus_bias_within_noise() {
     }
     let disturbance_rms = (disturbance_rms / n as f64).sqrt();
     println!("contact in {contact_steps} of {n} steps, disturbance rms {disturbance_rms:.2} N");
-    assert!(contact_steps > n / 4, "the person presses the spindle on the surface");
+    assert!(
+        contact_steps > n / 4,
+        "the person presses the spindle on the surface"
+    );
     assert!(disturbance_rms > 1.0);
     for i in 0..6 {
         let s = if i < 3 { sigma } else { sigma_t };

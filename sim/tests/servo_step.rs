@@ -7,15 +7,6 @@ use comanip_sim::{RobotCommand, Sim};
 
 /// Free space, no person, 10 Hz critically damped reference model, 8 ms delay.
 fn free_sim(extra: &[(&str, &str)]) -> Sim {
-    let mut edits: Vec<(&str, &str)> = vec![
-        ("bandwidth_hz = 15.0", "bandwidth_hz = 10.0"),
-        ("delay_ms = 4", "delay_ms = 8"),
-        ("max_force_n = 30.0", "max_force_n = 0.0"),
-        ("noise_n = 0.5", "noise_n = 0.0"),
-        ("kind = \"table\"", "kind = \"free\"\n[unused_table]\nkind = \"table\""),
-    ];
-    edits.extend_from_slice(extra);
-    let _ = edits;
     // Build a free-space scenario by hand: the table section is dropped.
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -24,7 +15,11 @@ fn free_sim(extra: &[(&str, &str)]) -> Sim {
     .expect("read");
     let start = text.find("[environment]").expect("env");
     let end = text.find("# The hand").expect("person");
-    let mut text = format!("{}[environment]\nkind = \"free\"\n\n{}", &text[..start], &text[end..]);
+    let mut text = format!(
+        "{}[environment]\nkind = \"free\"\n\n{}",
+        &text[..start],
+        &text[end..]
+    );
     for (from, to) in [
         ("bandwidth_hz = 15.0", "bandwidth_hz = 10.0"),
         ("delay_ms = 4", "delay_ms = 8"),
@@ -51,7 +46,11 @@ fn step_response_has_configured_delay_and_rise_time() {
     let t_step = 0.1;
     let mut samples = Vec::new();
     for i in 0..1000 {
-        let cmd = if (i as f64) * 1e-3 >= t_step { target } else { start };
+        let cmd = if (i as f64) * 1e-3 >= t_step {
+            target
+        } else {
+            start
+        };
         let out = sim.step(&cmd);
         samples.push((out.time_s, (out.robot.position[0] - x0) / step));
     }
@@ -97,7 +96,10 @@ fn step_response_has_configured_delay_and_rise_time() {
 #[test]
 fn shorter_delay_and_higher_bandwidth_respond_faster() {
     let mut slow = free_sim(&[]);
-    let mut fast = free_sim(&[("delay_ms = 8", "delay_ms = 2"), ("bandwidth_hz = 10.0", "bandwidth_hz = 30.0")]);
+    let mut fast = free_sim(&[
+        ("delay_ms = 8", "delay_ms = 2"),
+        ("bandwidth_hz = 10.0", "bandwidth_hz = 30.0"),
+    ]);
     let start = slow.initial_command();
     let mut target = start;
     target.position[2] += 0.0002;
@@ -144,7 +146,10 @@ fn large_step_respects_velocity_and_acceleration_limits() {
     let end = sim.robot_state().position[0];
     println!("vmax {vmax:.4} m/s, amax {amax:.3} m/s^2, end {end:.5}");
     assert!(vmax <= 0.25 * 1.01, "speed limit: {vmax}");
-    assert!(vmax >= 0.25 * 0.95, "the limit is reached on a 30 cm step: {vmax}");
+    assert!(
+        vmax >= 0.25 * 0.95,
+        "the limit is reached on a 30 cm step: {vmax}"
+    );
     assert!(amax <= 2.0 * 1.1, "acceleration limit: {amax}");
     assert!((end - (start.position[0] - 0.3)).abs() < 1e-3);
 }

@@ -34,24 +34,19 @@ impl Admittance {
         ];
         let keep = self.mass / (self.mass + DT * self.damping);
         let gain = DT / (self.mass + DT * self.damping);
-        for i in 0..3 {
-            let v = keep * self.command.linear_velocity[i] + gain * f[i];
-            self.command.linear_velocity[i] = v;
-            self.command.position[i] += DT * v;
+        let c = &mut self.command;
+        for ((v, x), f) in c.linear_velocity.iter_mut().zip(&mut c.position).zip(f) {
+            *v = keep * *v + gain * f;
+            *x += DT * *v;
         }
         self.command
     }
 }
 
-/// A bundled scenario with its TOML edited by `edit` (string replacement of whole lines).
+/// A bundled scenario with its TOML edited by `edits` (first occurrence of each string replaced).
 pub fn scenario_with(name: &str, edits: &[(&str, &str)]) -> Scenario {
-    let mut s = Scenario::builtin(name).expect("builtin");
-    let _ = &mut s;
-    let text = std::fs::read_to_string(format!(
-        "{}/scenarios/{name}.toml",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .expect("read scenario");
+    let text = std::fs::read_to_string(format!("{}/scenarios/{name}.toml", env!("CARGO_MANIFEST_DIR")))
+        .expect("read scenario");
     let mut text = text;
     for (from, to) in edits {
         assert!(text.contains(from), "edit target `{from}` not in {name}");
