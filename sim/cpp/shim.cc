@@ -4,6 +4,9 @@
 
 #include "comanip-sim/src/ffi.rs.h"
 
+static_assert(sizeof(btScalar) == sizeof(double),
+              "the shim must be compiled with -DBT_USE_DOUBLE_PRECISION (pkg-config bullet-float64)");
+
 namespace comanip_sim {
 namespace {
 

@@ -9,7 +9,7 @@ use crate::math::{IDENTITY, add, q_from_z_to, scale};
 use crate::scenario::EnvironmentConfig;
 
 /// Where the environment ended up in this trial.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct EnvironmentTruth {
     /// Kind from the scenario (`free`, `table`, `rail`, `holes`).
     pub kind: &'static str,

@@ -11,7 +11,7 @@ use crate::math::{V3, add, clamp_norm, norm, scale, sub};
 use crate::scenario::{Behaviour, DT, PersonConfig};
 
 /// A goal as realised in this trial (after the seeded variation).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Goal {
     /// Name from the scenario.
     pub name: Arc<str>,

@@ -11,7 +11,7 @@ use crate::scenario::{DT, RobotConfig};
 
 /// A streamed pose command (world frame): position, orientation `[x, y, z, w]` and the
 /// velocities the robot should have there (feedforward; zero if unknown).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RobotCommand {
     /// Flange position, m.
     pub position: [f64; 3],
@@ -36,7 +36,7 @@ impl RobotCommand {
 }
 
 /// Measured robot state (flange = F/T sensor origin), world frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct RobotState {
     /// Flange position, m.
     pub position: [f64; 3],

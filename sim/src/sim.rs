@@ -36,7 +36,7 @@ impl From<WorldCreation> for SimError {
 }
 
 /// Ground truth of one step (world frame unless stated), for checking estimators.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Truth {
     /// Force of the person's hand on the tool, N.
     pub human_force: [f64; 3],
@@ -76,7 +76,7 @@ pub struct Truth {
 }
 
 /// Everything one step produces.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SimOutput {
     /// Step counter, starting at 1 for the first step.
     pub step: u64,
