@@ -192,11 +192,12 @@ impl ScalarGp {
 
         // Eq. 2 variance: sf2 - k^T K_y^-1 k; d/dx = -2 sum_i (K_y^-1 k)_i dk_i/dx = 2 sum_i w_i k_i q_i.
         let kv = &kbuf[..m];
+        let mut wbuf = [0.0f64; MAX_TRAINING_POINTS];
+        pulp::Arch::new().dispatch(KinvTimesK { k_inv: &self.k_inv, k: kv, w: &mut wbuf[..m] });
         let mut quad = 0.0;
         let mut vg = [0.0; D];
-        for (i, (krow, xi)) in self.k_inv.chunks_exact(m).zip(self.inputs.chunks_exact(D)).enumerate() {
-            let w = dot(krow, kv);
-            let kw = kv[i] * w;
+        for ((ki, wi), xi) in kv.iter().zip(&wbuf[..m]).zip(self.inputs.chunks_exact(D)) {
+            let kw = ki * wi;
             quad += kw;
             for k in 0..D {
                 vg[k] += 2.0 * kw * (xq[k] - xi[k]) * il2[k];
@@ -219,24 +220,44 @@ impl ScalarGp {
     }
 }
 
-/// Dot product with four accumulators, so the compiler vectorises it (a plain fold cannot be reordered).
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0; 4];
-    let ca = a.chunks_exact(4);
-    let cb = b.chunks_exact(4);
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        acc[0] += x[0] * y[0];
-        acc[1] += x[1] * y[1];
-        acc[2] += x[2] * y[2];
-        acc[3] += x[3] * y[3];
+/// `w = K_y^-1 k` (row-major, M x M), the O(M^2) part of a prediction. Run through pulp's runtime dispatch
+/// so it uses AVX2/AVX-512 FMA where the CPU has them (the workspace builds for baseline x86-64); summation
+/// order, hence the last bits, depend on the vector width, but never between two calls on one machine.
+struct KinvTimesK<'a> {
+    k_inv: &'a [f64],
+    k: &'a [f64],
+    w: &'a mut [f64],
+}
+
+impl pulp::WithSimd for KinvTimesK<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, simd: S) {
+        let m = self.k.len();
+        if m == 0 {
+            return;
+        }
+        let (kh, kt) = S::as_simd_f64s(self.k);
+        for (row, wi) in self.k_inv.chunks_exact(m).zip(self.w.iter_mut()) {
+            let (rh, rt) = S::as_simd_f64s(row);
+            let mut a0 = simd.splat_f64s(0.0);
+            let mut a1 = simd.splat_f64s(0.0);
+            let r2 = rh.chunks_exact(2);
+            let k2 = kh.chunks_exact(2);
+            let (rr, kr) = (r2.remainder(), k2.remainder());
+            for (r, k) in r2.zip(k2) {
+                a0 = simd.mul_add_f64s(r[0], k[0], a0);
+                a1 = simd.mul_add_f64s(r[1], k[1], a1);
+            }
+            for (r, k) in rr.iter().zip(kr) {
+                a0 = simd.mul_add_f64s(*r, *k, a0);
+            }
+            let mut s = simd.reduce_sum_f64s(a0) + simd.reduce_sum_f64s(a1);
+            for (x, y) in rt.iter().zip(kt) {
+                s += x * y;
+            }
+            *wi = s;
+        }
     }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
 }
