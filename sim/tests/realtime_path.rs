@@ -1,0 +1,78 @@
+//! The step allocates nothing on the Rust side after construction, the sim can move to another
+//! thread, and orientation commands are followed too.
+#![allow(unsafe_code)] // the counting allocator below
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use comanip_sim::{RobotCommand, Scenario, Sim};
+
+struct Counting;
+
+thread_local! {
+    /// Allocations made by this thread (other tests run on other threads).
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn step_allocates_nothing_and_sim_is_send() {
+    fn assert_send<T: Send>(_: &T) {}
+    for name in Scenario::builtin_names() {
+        let scenario = Scenario::builtin(name).expect("builtin");
+        let mut sim = Sim::new(scenario.clone()).expect("sim");
+        assert_send(&sim);
+        let mut adm = common::Admittance::new(&scenario, sim.initial_command(), 5.0, 500.0);
+        let mut cmd = sim.initial_command();
+        // Warm-up, then count over 2 s including goal switches and contacts.
+        for _ in 0..100 {
+            let out = sim.step(&cmd);
+            cmd = adm.update(&out);
+        }
+        let before = allocations();
+        for _ in 0..5000 {
+            let out = sim.step(&cmd);
+            cmd = adm.update(&out);
+        }
+        let after = allocations();
+        assert_eq!(after - before, 0, "{name}: {} Rust allocations in 5000 steps", after - before);
+    }
+}
+
+#[test]
+fn orientation_command_is_followed() {
+    let scenario = Scenario::builtin("peg-in-hole").expect("builtin");
+    let mut sim = Sim::new(scenario.clone().with_seed(1)).expect("sim");
+    let start = sim.initial_command();
+    // 0.2 rad about z: quaternion [0, 0, sin(0.1), cos(0.1)].
+    let target = RobotCommand::hold(start.position, [0.0, 0.0, 0.1f64.sin(), 0.1f64.cos()]);
+    let mut last = None;
+    for _ in 0..1500 {
+        last = Some(sim.step(&target));
+    }
+    let q = last.expect("ran").robot.orientation;
+    let angle = 2.0 * q[2].atan2(q[3]);
+    println!("orientation after 1.5 s: {q:?}, angle about z {angle:.5} rad");
+    assert!((angle - 0.2).abs() < 2e-3, "angle {angle}");
+}
