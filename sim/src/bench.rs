@@ -83,7 +83,7 @@ impl std::fmt::Display for SimBenchReport {
     }
 }
 
-/// The translational admittance `M v' + D v = f` (semi-implicit, as in the authors' code) that
+/// The translational admittance `M v' + D v = f` (Eq. 5, semi-implicit as in the authors' code) that
 /// drives the benchmark; rotation held. Not the project's driver, just enough to make contact.
 #[derive(Debug, Clone)]
 pub(crate) struct BenchAdmittance {

@@ -35,7 +35,8 @@ impl From<WorldCreation> for SimError {
     }
 }
 
-/// Ground truth of one step (world frame unless stated), for checking estimators.
+/// Ground truth of one step, for checking estimators. Forces are in the world frame, torques
+/// in the world frame about the sensor origin (the flange), unless stated.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Truth {
     /// Force of the person's hand on the tool, N.
@@ -48,6 +49,8 @@ pub struct Truth {
     pub contact_torque: [f64; 3],
     /// Process disturbance force (polishing), N.
     pub disturbance_force: [f64; 3],
+    /// Torque of the disturbance (applied at the tool tip) about the sensor origin, Nm.
+    pub disturbance_torque: [f64; 3],
     /// Weight of the payload beyond the sensor, N.
     pub payload_weight: [f64; 3],
     /// The true external wrench on the flange `[f, tau]` in the sensor frame, before offset and
@@ -273,6 +276,7 @@ impl Sim {
                 contact_force: contact.force,
                 contact_torque: contact.torque,
                 disturbance_force: disturbance,
+                disturbance_torque,
                 payload_weight,
                 ft_true: [f_s[0], f_s[1], f_s[2], m_s[0], m_s[1], m_s[2]],
                 ft_offset: self.sensor.offset(t_end),

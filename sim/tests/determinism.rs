@@ -21,6 +21,7 @@ fn bits(out: &SimOutput, into: &mut Vec<u64>) {
         .chain(&t.contact_force)
         .chain(&t.contact_torque)
         .chain(&t.disturbance_force)
+        .chain(&t.disturbance_torque)
         .chain(&t.ft_true)
         .chain(&t.ft_offset)
         .chain(&t.attractor)

@@ -56,7 +56,12 @@ fn step_allocates_nothing_and_sim_is_send() {
             cmd = adm.update(&out);
         }
         let after = allocations();
-        assert_eq!(after - before, 0, "{name}: {} Rust allocations in 5000 steps", after - before);
+        assert_eq!(
+            after - before,
+            0,
+            "{name}: {} Rust allocations in 5000 steps",
+            after - before
+        );
     }
 }
 
