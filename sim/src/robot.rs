@@ -24,6 +24,20 @@ pub struct RobotCommand {
 }
 
 impl RobotCommand {
+    /// Whether every value is finite and the quaternion is (roughly) of unit norm; the sim
+    /// replaces an invalid command by the last valid one.
+    pub fn is_valid(&self) -> bool {
+        let finite = self
+            .position
+            .iter()
+            .chain(&self.orientation)
+            .chain(&self.linear_velocity)
+            .chain(&self.angular_velocity)
+            .all(|v| v.is_finite());
+        let n2: f64 = self.orientation.iter().map(|v| v * v).sum();
+        finite && (0.81..=1.21).contains(&n2)
+    }
+
     /// Hold a pose at rest.
     pub fn hold(position: [f64; 3], orientation: [f64; 4]) -> Self {
         Self {

@@ -110,6 +110,8 @@ pub struct Sim {
     sensor: FtSensor,
     environment: EnvironmentTruth,
     initial: RobotCommand,
+    last_valid: RobotCommand,
+    rejected: u64,
     step: u64,
     state: RobotState,
 }
@@ -174,6 +176,8 @@ impl Sim {
         let state = body_state(&world);
         Ok(Self {
             initial: RobotCommand::hold(position, orientation),
+            last_valid: RobotCommand::hold(position, orientation),
+            rejected: 0,
             scenario,
             world,
             servo,
@@ -221,13 +225,26 @@ impl Sim {
         self.step
     }
 
-    /// Advances the simulation by 1 ms with this step's command. Allocates nothing.
+    /// Commands refused so far (non-finite values or a quaternion far from unit norm).
+    pub fn rejected_commands(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Advances the simulation by 1 ms with this step's command. Allocates nothing. An invalid
+    /// command ([`RobotCommand::is_valid`]) is counted and replaced by the last valid one.
     pub fn step(&mut self, command: &RobotCommand) -> SimOutput {
+        let command = if command.is_valid() {
+            self.last_valid = *command;
+            *command
+        } else {
+            self.rejected += 1;
+            self.last_valid
+        };
         let t = self.step as f64 * DT;
         let tool = &self.scenario.tool;
         let q = self.state.orientation;
 
-        self.servo.update(command);
+        self.servo.update(&command);
         let (servo_force, servo_torque) = self.servo.wrench(&self.state, GRAVITY);
 
         let r_handle = rotate(q, tool.handle_offset_m);

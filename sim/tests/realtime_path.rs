@@ -81,3 +81,25 @@ fn orientation_command_is_followed() {
     println!("orientation after 1.5 s: {q:?}, angle about z {angle:.5} rad");
     assert!((angle - 0.2).abs() < 2e-3, "angle {angle}");
 }
+
+#[test]
+fn invalid_commands_are_refused_not_simulated() {
+    let scenario = Scenario::builtin("contact-soft").expect("builtin");
+    let mut sim = Sim::new(scenario).expect("sim");
+    let hold = sim.initial_command();
+    let mut bad = hold;
+    bad.position[0] = f64::NAN;
+    let mut zero_q = hold;
+    zero_q.orientation = [0.0; 4];
+    let mut far = hold;
+    far.linear_velocity[2] = f64::INFINITY;
+    for c in [bad, zero_q, far] {
+        assert!(!c.is_valid());
+        let out = sim.step(&c);
+        assert!(out.robot.position.iter().all(|v| v.is_finite()));
+        assert!(out.ft_raw.iter().all(|v| v.is_finite()));
+    }
+    assert_eq!(sim.rejected_commands(), 3);
+    let p = sim.robot_state().position;
+    assert!((p[0] - hold.position[0]).abs() < 1e-6, "held the last valid pose");
+}
