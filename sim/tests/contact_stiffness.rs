@@ -44,9 +44,10 @@ fn steady_force_is_stiffness_times_penetration() {
         let (force, penetration, bullet_penetration, measured) = steady_contact(k);
         let expected = k * 1000.0 * penetration;
         println!(
-            "k = {k} N/mm: force {force:.3} N, penetration {:.4} mm (Bullet {:.4} mm), k*pen {expected:.3} N, F/T {measured:.3} N",
+            "k = {k} N/mm: force {force:.3} N, penetration {:.4} mm (Bullet {:.4} mm), k*pen {expected:.3} N (rel. error {:.1e}), F/T {measured:.3} N",
             penetration * 1e3,
-            bullet_penetration * 1e3
+            bullet_penetration * 1e3,
+            (force - expected).abs() / expected
         );
         assert!(force > 5.0, "the tool must be pressed into the table");
         assert!(
