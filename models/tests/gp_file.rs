@@ -1,15 +1,31 @@
 //! The model file: save/load round trip, newer versions and inconsistent shapes refused.
+#![allow(clippy::unwrap_used)] // Test helpers fail loudly on bad fixtures.
 
 use comanip_models::{
-    FitSettings, ForceModel, ForcePrediction, GpError, HingeSide, MeanSpec, ModelSet, SyntheticContact, fit_mode,
+    FitSettings, ForceModel, ForcePrediction, GpError, HingeSide, MeanSpec, ModelSet, SyntheticContact,
+    fit_mode,
 };
 
 fn model_set() -> ModelSet {
     let mut s = FitSettings::new(3, 3);
-    s.means[2] = MeanSpec::Hinge { input: 2, side: Some(HingeSide::Below) };
+    s.means[2] = MeanSpec::Hinge {
+        input: 2,
+        side: Some(HingeSide::Below),
+    };
     s.starts = 1;
-    let a = fit_mode("press", &SyntheticContact::default().demonstrations().unwrap(), &s).unwrap();
-    let demos = SyntheticContact { surface_z: -0.32, seed: 2, ..SyntheticContact::default() }.demonstrations().unwrap();
+    let a = fit_mode(
+        "press",
+        &SyntheticContact::default().demonstrations().unwrap(),
+        &s,
+    )
+    .unwrap();
+    let demos = SyntheticContact {
+        surface_z: -0.32,
+        seed: 2,
+        ..SyntheticContact::default()
+    }
+    .demonstrations()
+    .unwrap();
     let b = fit_mode("press_high", &demos, &s).unwrap();
     ModelSet::new("base", "m", "N", vec![a, b]).unwrap()
 }
@@ -35,7 +51,11 @@ fn round_trip_gives_identical_predictions() {
         let mut pa = ForcePrediction::zeros(3, 3);
         let mut pb = ForcePrediction::zeros(3, 3);
         for i in 0..50 {
-            let x = [0.44 + 0.002 * i as f64, -0.01 + 0.0005 * i as f64, -0.345 + 0.001 * i as f64];
+            let x = [
+                0.44 + 0.002 * i as f64,
+                -0.01 + 0.0005 * i as f64,
+                -0.345 + 0.001 * i as f64,
+            ];
             a.predict_into(&x, &mut pa);
             b.predict_into(&x, &mut pb);
             assert_eq!(pa, pb, "prediction differs after reload at {x:?}");
@@ -59,17 +79,39 @@ fn newer_version_and_bad_shapes_are_refused() {
         v["something_new"] = 1.into();
     });
     let e = ModelSet::from_json(&newer).unwrap_err();
-    assert!(matches!(e, GpError::NewerFormatVersion { found: 2, supported: 1 }), "{e}");
+    assert!(
+        matches!(
+            e,
+            GpError::NewerFormatVersion {
+                found: 2,
+                supported: 1
+            }
+        ),
+        "{e}"
+    );
     assert!(e.to_string().contains("newer"), "{e}");
 
     let not_ours = edit(&text, |v| v["format"] = "something-else".into());
-    assert!(matches!(ModelSet::from_json(&not_ours), Err(GpError::NotAModelFile { .. })));
+    assert!(matches!(
+        ModelSet::from_json(&not_ours),
+        Err(GpError::NotAModelFile { .. })
+    ));
 
     let short_targets = edit(&text, |v| {
         v["modes"][1]["dims"][2]["targets"].as_array_mut().unwrap().pop();
     });
     let e = ModelSet::from_json(&short_targets).unwrap_err();
-    assert!(matches!(e, GpError::ShapeMismatch { expected: 50, found: 49, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            GpError::ShapeMismatch {
+                expected: 50,
+                found: 49,
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert!(e.to_string().contains("modes[1].dims[2].targets"), "{e}");
 
     let short_row = edit(&text, |v| {
@@ -81,22 +123,49 @@ fn newer_version_and_bad_shapes_are_refused() {
     let missing_dim = edit(&text, |v| {
         v["modes"][0]["dims"].as_array_mut().unwrap().pop();
     });
-    assert!(ModelSet::from_json(&missing_dim).unwrap_err().to_string().contains("modes[0].dims"));
+    assert!(
+        ModelSet::from_json(&missing_dim)
+            .unwrap_err()
+            .to_string()
+            .contains("modes[0].dims")
+    );
 
     let bad_ls = edit(&text, |v| {
-        v["modes"][0]["dims"][0]["hyperparameters"]["length_scales"].as_array_mut().unwrap().pop();
+        v["modes"][0]["dims"][0]["hyperparameters"]["length_scales"]
+            .as_array_mut()
+            .unwrap()
+            .pop();
     });
     let e = ModelSet::from_json(&bad_ls).unwrap_err();
-    assert!(e.to_string().contains("modes[0].dims[0].hyperparameters.length_scales"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("modes[0].dims[0].hyperparameters.length_scales"),
+        "{e}"
+    );
 
-    let bad_noise = edit(&text, |v| v["modes"][0]["dims"][1]["hyperparameters"]["noise_variance"] = (-1.0).into());
-    assert!(matches!(ModelSet::from_json(&bad_noise), Err(GpError::InvalidSetting { .. })));
+    let bad_noise = edit(&text, |v| {
+        v["modes"][0]["dims"][1]["hyperparameters"]["noise_variance"] = (-1.0).into()
+    });
+    assert!(matches!(
+        ModelSet::from_json(&bad_noise),
+        Err(GpError::InvalidSetting { .. })
+    ));
 
     let bad_hinge = edit(&text, |v| v["modes"][0]["dims"][2]["mean"]["input"] = 5.into());
-    assert!(ModelSet::from_json(&bad_hinge).unwrap_err().to_string().contains("mean.input"));
+    assert!(
+        ModelSet::from_json(&bad_hinge)
+            .unwrap_err()
+            .to_string()
+            .contains("mean.input")
+    );
 
     let dup = edit(&text, |v| v["modes"][1]["name"] = "press".into());
-    assert!(ModelSet::from_json(&dup).unwrap_err().to_string().contains("modes[1].name"));
+    assert!(
+        ModelSet::from_json(&dup)
+            .unwrap_err()
+            .to_string()
+            .contains("modes[1].name")
+    );
 
     assert!(matches!(ModelSet::from_json("{not json"), Err(GpError::Json(_))));
     assert!(matches!(

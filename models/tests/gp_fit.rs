@@ -1,8 +1,10 @@
 //! Fitting (section 3.1.1): a known contact hinge (eq. 3) is recovered from noisy synthetic demonstrations.
+#![allow(clippy::unwrap_used)] // Test helpers fail loudly on bad fixtures.
 
 use comanip_models::{
     Demonstration, FitSettings, ForceModel, GpError, HingeSide, Hyperparameters, MeanFunction, MeanSpec,
-    SplitMix64, Subsampling, SyntheticContact, fit_dimension, fit_mode, subsample_even, subsample_greedy_variance,
+    SplitMix64, Subsampling, SyntheticContact, fit_dimension, fit_mode, subsample_even,
+    subsample_greedy_variance,
 };
 
 fn hinge_of(model: &comanip_models::GpForceModel) -> (HingeSide, f64, f64, f64) {
@@ -27,9 +29,17 @@ fn recovers_a_45_n_per_mm_contact_at_minus_0_34_m() {
     assert_eq!(demos.len(), 3);
     assert_eq!(demos[0].len(), 1500);
     for subsampling in [Subsampling::Even, Subsampling::GreedyVariance] {
-        let model = fit_mode("contact", &demos, &contact_settings(Some(HingeSide::Below), subsampling)).unwrap();
+        let model = fit_mode(
+            "contact",
+            &demos,
+            &contact_settings(Some(HingeSide::Below), subsampling),
+        )
+        .unwrap();
         let (side, c1, c2, c3) = hinge_of(&model);
-        eprintln!("{subsampling:?}: c1 {c1:.2} N, c2 {c2:.0} N/m, c3 {c3:.5} m, {:?}", model.dims()[2].hyperparameters());
+        eprintln!(
+            "{subsampling:?}: c1 {c1:.2} N, c2 {c2:.0} N/m, c3 {c3:.5} m, {:?}",
+            model.dims()[2].hyperparameters()
+        );
         assert_eq!(side, HingeSide::Below);
         assert!((c3 - -0.34).abs() < 0.005, "{subsampling:?}: kink {c3} m");
         assert!((c2 - 45_000.0).abs() < 4_500.0, "{subsampling:?}: slope {c2} N/m");
@@ -37,9 +47,17 @@ fn recovers_a_45_n_per_mm_contact_at_minus_0_34_m() {
         // The prediction then pushes back in contact and is near zero in free space.
         let inside = model.try_predict(&[0.47, 0.0, -0.341]).unwrap();
         let free = model.try_predict(&[0.47, 0.0, -0.32]).unwrap();
-        assert!(inside.mean[2] > 20.0 && inside.mean[2] < 70.0, "{}", inside.mean[2]);
+        assert!(
+            inside.mean[2] > 20.0 && inside.mean[2] < 70.0,
+            "{}",
+            inside.mean[2]
+        );
         assert!(free.mean[2].abs() < 8.0, "{}", free.mean[2]);
-        assert!(inside.mean_grad[2][2] < -30_000.0, "contact stiffness dF/dz {}", inside.mean_grad[2][2]);
+        assert!(
+            inside.mean_grad[2][2] < -30_000.0,
+            "contact stiffness dF/dz {}",
+            inside.mean_grad[2][2]
+        );
         assert_eq!(model.training_points(), 50);
     }
 }
@@ -47,7 +65,11 @@ fn recovers_a_45_n_per_mm_contact_at_minus_0_34_m() {
 #[test]
 fn hinge_side_and_sign_are_found_automatically() {
     // The other sign convention (force the tool exerts on the surface) and an automatic side choice.
-    let spec = SyntheticContact { sign: -1.0, seed: 4, ..SyntheticContact::default() };
+    let spec = SyntheticContact {
+        sign: -1.0,
+        seed: 4,
+        ..SyntheticContact::default()
+    };
     let demos = spec.demonstrations().unwrap();
     let model = fit_mode("contact", &demos, &contact_settings(None, Subsampling::Even)).unwrap();
     let (side, _, c2, c3) = hinge_of(&model);
@@ -61,16 +83,25 @@ fn zero_mean_fit_finds_the_noise_level_and_beats_the_prior_start() {
     let mut rng = SplitMix64::new(21);
     let m = 60;
     let x: Vec<f64> = (0..m * 3).map(|_| 0.4 * rng.next_f64()).collect();
-    let y: Vec<f64> = x.chunks(3).map(|p| 10.0 * (8.0 * p[0]).sin() + 2.0 * rng.next_normal()).collect();
+    let y: Vec<f64> = x
+        .chunks(3)
+        .map(|p| 10.0 * (8.0 * p[0]).sin() + 2.0 * rng.next_normal())
+        .collect();
     let s = FitSettings::new(3, 1);
     let gp = fit_dimension(3, x, y, &MeanSpec::Zero, &s).unwrap();
     let h = gp.hyperparameters();
     eprintln!("{h:?}");
     // True noise variance 4 N^2; the fit should land within a factor 2.5 despite the prior at 13.
     assert!(h.noise_variance > 1.6 && h.noise_variance < 10.0, "{h:?}");
-    assert!(h.signal_variance > 10.0, "the sin of amplitude 10 needs signal variance: {h:?}");
+    assert!(
+        h.signal_variance > 10.0,
+        "the sin of amplitude 10 needs signal variance: {h:?}"
+    );
     // Irrelevant inputs (y does not depend on x2, x3) get longer length scales than the relevant one.
-    assert!(h.length_scales[0] < h.length_scales[1] && h.length_scales[0] < h.length_scales[2], "{h:?}");
+    assert!(
+        h.length_scales[0] < h.length_scales[1] && h.length_scales[0] < h.length_scales[2],
+        "{h:?}"
+    );
 }
 
 #[test]
@@ -85,7 +116,10 @@ fn subsampling_even_and_greedy() {
     for _ in 0..900 {
         poses.extend_from_slice(&[0.0, 0.5, 0.0]);
     }
-    let hyper = Hyperparameters { noise_variance: 1e-3, ..Hyperparameters::typical(3) };
+    let hyper = Hyperparameters {
+        noise_variance: 1e-3,
+        ..Hyperparameters::typical(3)
+    };
     let picks = subsample_greedy_variance(&poses, 3, 20, &hyper);
     assert_eq!(picks.len(), 20);
     let in_pause = picks.iter().filter(|&&i| i >= 100).count();
@@ -108,7 +142,12 @@ fn bad_settings_and_data_are_typed_errors() {
     assert!(e.to_string().contains("fit.means[0].input"), "{e}");
     let mut s = FitSettings::new(3, 3);
     s.priors.noise_variance = -1.0;
-    assert!(s.validate().unwrap_err().to_string().contains("fit.priors.noise_variance"));
+    assert!(
+        s.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("fit.priors.noise_variance")
+    );
 
     let mut d = Demonstration::new(3, 3).unwrap();
     assert!(d.push(&[0.0, 0.0], &[0.0, 0.0, 0.0]).is_err());
@@ -119,7 +158,10 @@ fn bad_settings_and_data_are_typed_errors() {
         Err(GpError::NotEnoughData { .. })
     ));
     let d6 = Demonstration::new(6, 3).unwrap();
-    assert!(matches!(fit_mode("m", &[d6], &FitSettings::new(3, 3)), Err(GpError::ShapeMismatch { .. })));
+    assert!(matches!(
+        fit_mode("m", &[d6], &FitSettings::new(3, 3)),
+        Err(GpError::ShapeMismatch { .. })
+    ));
 }
 
 #[test]
@@ -128,13 +170,26 @@ fn six_dimensional_pose_fit_predicts() {
     let mut d = Demonstration::new(6, 3).unwrap();
     for i in 0..600 {
         let t = i as f64 / 600.0;
-        let pose = [0.4 + 0.1 * t, 0.05 * t, 0.2 - 0.05 * t, 0.1 * t, -0.05 * t, 0.2 * (3.0 * t).sin()];
-        let f = [5.0 * (6.0 * t).sin() + rng.next_normal(), rng.next_normal(), -3.0 + rng.next_normal()];
+        let pose = [
+            0.4 + 0.1 * t,
+            0.05 * t,
+            0.2 - 0.05 * t,
+            0.1 * t,
+            -0.05 * t,
+            0.2 * (3.0 * t).sin(),
+        ];
+        let f = [
+            5.0 * (6.0 * t).sin() + rng.next_normal(),
+            rng.next_normal(),
+            -3.0 + rng.next_normal(),
+        ];
         d.push(&pose, &f).unwrap();
     }
     let model = fit_mode("six", &[d], &FitSettings::new(6, 3)).unwrap();
     assert_eq!(model.input_dim(), 6);
-    let p = model.try_predict(&[0.45, 0.025, 0.175, 0.05, -0.025, 0.2 * 1.5f64.sin()]).unwrap();
+    let p = model
+        .try_predict(&[0.45, 0.025, 0.175, 0.05, -0.025, 0.2 * 1.5f64.sin()])
+        .unwrap();
     assert!((p.mean[0] - 5.0 * 3.0f64.sin()).abs() < 2.0, "{}", p.mean[0]);
     assert!(p.variance.iter().take(3).all(|v| v.is_finite() && *v >= 0.0));
 }

@@ -1,5 +1,6 @@
 //! Every analytic derivative of the GP part against central finite differences: the likelihood gradient
 //! w.r.t. the hyperparameters (fitting, section 3.1.1) and the prediction's pose derivatives (eq. 2).
+#![allow(clippy::unwrap_used)] // Test helpers fail loudly on bad fixtures.
 
 use comanip_models::{
     ForceModel, ForcePrediction, GpForceModel, HingeSide, Hyperparameters, MeanFunction, NllData, ScalarGp,
@@ -16,12 +17,24 @@ fn data(rng: &mut SplitMix64, d: usize, m: usize) -> (Vec<f64>, Vec<f64>) {
 }
 
 fn hinge(input: usize, side: HingeSide) -> MeanFunction {
-    MeanFunction::Hinge { input, side, c1: 1.5, c2: 700.0, c3: -0.02 }
+    MeanFunction::Hinge {
+        input,
+        side,
+        c1: 1.5,
+        c2: 700.0,
+        c3: -0.02,
+    }
 }
 
 fn set_c(mean: &MeanFunction, c1n: f64, c2n: f64) -> MeanFunction {
     match *mean {
-        MeanFunction::Hinge { input, side, c3, .. } => MeanFunction::Hinge { input, side, c1: c1n, c2: c2n, c3 },
+        MeanFunction::Hinge { input, side, c3, .. } => MeanFunction::Hinge {
+            input,
+            side,
+            c1: c1n,
+            c2: c2n,
+            c3,
+        },
         MeanFunction::Zero => MeanFunction::Zero,
     }
 }
@@ -50,17 +63,33 @@ fn nll_gradient_matches_finite_differences() {
             let fd = (negative_log_likelihood(&data, &tp, &mean).unwrap().nll
                 - negative_log_likelihood(&data, &tm, &mean).unwrap().nll)
                 / (2.0 * h);
-            assert!((fd - v.grad[i]).abs() <= 1e-6 * fd.abs().max(1.0), "d={d} theta[{i}]: {} vs fd {fd}", v.grad[i]);
+            assert!(
+                (fd - v.grad[i]).abs() <= 1e-6 * fd.abs().max(1.0),
+                "d={d} theta[{i}]: {} vs fd {fd}",
+                v.grad[i]
+            );
         }
         if let MeanFunction::Hinge { c1, c2, .. } = mean {
             assert_eq!(v.grad.len(), d + 4);
             for (i, h) in [(0usize, 1e-5), (1, 1e-2)] {
-                let (p, m) = if i == 0 { ((c1 + h, c2), (c1 - h, c2)) } else { ((c1, c2 + h), (c1, c2 - h)) };
-                let fp = negative_log_likelihood(&data, &theta, &set_c(&mean, p.0, p.1)).unwrap().nll;
-                let fm = negative_log_likelihood(&data, &theta, &set_c(&mean, m.0, m.1)).unwrap().nll;
+                let (p, m) = if i == 0 {
+                    ((c1 + h, c2), (c1 - h, c2))
+                } else {
+                    ((c1, c2 + h), (c1, c2 - h))
+                };
+                let fp = negative_log_likelihood(&data, &theta, &set_c(&mean, p.0, p.1))
+                    .unwrap()
+                    .nll;
+                let fm = negative_log_likelihood(&data, &theta, &set_c(&mean, m.0, m.1))
+                    .unwrap()
+                    .nll;
                 let fd = (fp - fm) / (2.0 * h);
                 let g = v.grad[d + 2 + i];
-                assert!((fd - g).abs() <= 1e-5 * fd.abs().max(1.0), "d={d} c{}: {g} vs fd {fd}", i + 1);
+                assert!(
+                    (fd - g).abs() <= 1e-5 * fd.abs().max(1.0),
+                    "d={d} c{}: {g} vs fd {fd}",
+                    i + 1
+                );
             }
         }
     }
@@ -77,9 +106,14 @@ fn profiled_nll_is_the_optimum_over_c_and_its_gradient_is_exact() {
     // At the profiled c the full gradient w.r.t. c vanishes and the value is not beaten by nearby c.
     let full = negative_log_likelihood(&data, &theta, &set_c(&mean, p.c[0], p.c[1])).unwrap();
     assert!((full.nll - p.nll).abs() < 1e-9);
-    assert!(full.grad[5].abs() < 1e-6 && full.grad[6].abs() < 1e-6 * p.c[1].abs().max(1.0), "{:?}", full.grad);
+    assert!(
+        full.grad[5].abs() < 1e-6 && full.grad[6].abs() < 1e-6 * p.c[1].abs().max(1.0),
+        "{:?}",
+        full.grad
+    );
     for (dc1, dc2) in [(0.1, 0.0), (-0.1, 0.0), (0.0, 10.0), (0.0, -10.0)] {
-        let other = negative_log_likelihood(&data, &theta, &set_c(&mean, p.c[0] + dc1, p.c[1] + dc2)).unwrap();
+        let other =
+            negative_log_likelihood(&data, &theta, &set_c(&mean, p.c[0] + dc1, p.c[1] + dc2)).unwrap();
         assert!(other.nll > p.nll);
     }
     for i in 0..theta.len() {
@@ -91,7 +125,11 @@ fn profiled_nll_is_the_optimum_over_c_and_its_gradient_is_exact() {
         let fd = (negative_log_likelihood_profiled(&data, &tp, &mean).unwrap().nll
             - negative_log_likelihood_profiled(&data, &tm, &mean).unwrap().nll)
             / (2.0 * h);
-        assert!((fd - p.grad[i]).abs() <= 1e-6 * fd.abs().max(1.0), "theta[{i}]: {} vs fd {fd}", p.grad[i]);
+        assert!(
+            (fd - p.grad[i]).abs() <= 1e-6 * fd.abs().max(1.0),
+            "theta[{i}]: {} vs fd {fd}",
+            p.grad[i]
+        );
     }
 }
 
@@ -99,13 +137,20 @@ fn model(rng: &mut SplitMix64, d: usize, m: usize) -> GpForceModel {
     let (x, _) = data(rng, d, m);
     let mut gps = Vec::new();
     for j in 0..d.min(3) {
-        let y: Vec<f64> = x.chunks(d).map(|p| 4.0 * (9.0 * p[j]).cos() + p[0] * 20.0 + rng.next_normal()).collect();
+        let y: Vec<f64> = x
+            .chunks(d)
+            .map(|p| 4.0 * (9.0 * p[j]).cos() + p[0] * 20.0 + rng.next_normal())
+            .collect();
         let hyper = Hyperparameters {
             length_scales: (0..d).map(|k| 0.06 + 0.02 * ((k + j) % 3) as f64).collect(),
             signal_variance: 2.0 + j as f64,
             noise_variance: 0.5,
         };
-        let mean = if j == 1 { hinge(d - 1, HingeSide::Below) } else { MeanFunction::Zero };
+        let mean = if j == 1 {
+            hinge(d - 1, HingeSide::Below)
+        } else {
+            MeanFunction::Zero
+        };
         gps.push(ScalarGp::new(d, x.clone(), y, hyper, mean).unwrap());
     }
     GpForceModel::new("m", gps).unwrap()
@@ -138,8 +183,14 @@ fn prediction_derivatives_match_finite_differences() {
                     let fd_mean = (op.mean[i] - om.mean[i]) / (2.0 * h);
                     let fd_var = (op.variance[i] - om.variance[i]) / (2.0 * h);
                     let tol = |v: f64| 1e-5 * v.abs().max(1.0);
-                    assert!((fd_mean - out.mean_grad[i][j]).abs() < tol(fd_mean), "d={d} dmean{i}/dx{j}");
-                    assert!((fd_var - out.variance_grad[i][j]).abs() < tol(fd_var), "d={d} dvar{i}/dx{j}");
+                    assert!(
+                        (fd_mean - out.mean_grad[i][j]).abs() < tol(fd_mean),
+                        "d={d} dmean{i}/dx{j}"
+                    );
+                    assert!(
+                        (fd_var - out.variance_grad[i][j]).abs() < tol(fd_var),
+                        "d={d} dvar{i}/dx{j}"
+                    );
                     for k in 0..d {
                         let fd_h = (op.mean_grad[i][k] - om.mean_grad[i][k]) / (2.0 * h);
                         assert!(

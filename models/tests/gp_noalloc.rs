@@ -1,10 +1,13 @@
 //! `ForceModel::predict_into` of the GP model allocates nothing (it runs inside the planner's iteration).
 #![allow(unsafe_code)] // A counting global allocator needs `unsafe impl GlobalAlloc`.
+#![allow(clippy::unwrap_used)] // Test helpers fail loudly on bad fixtures.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use comanip_models::{FitSettings, ForceModel, ForcePrediction, HingeSide, MeanSpec, SyntheticContact, fit_mode};
+use comanip_models::{
+    FitSettings, ForceModel, ForcePrediction, HingeSide, MeanSpec, SyntheticContact, fit_mode,
+};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -25,9 +28,17 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn prediction_does_not_allocate() {
     let mut s = FitSettings::new(3, 3);
-    s.means[2] = MeanSpec::Hinge { input: 2, side: Some(HingeSide::Below) };
+    s.means[2] = MeanSpec::Hinge {
+        input: 2,
+        side: Some(HingeSide::Below),
+    };
     s.starts = 1;
-    let model = fit_mode("press", &SyntheticContact::default().demonstrations().unwrap(), &s).unwrap();
+    let model = fit_mode(
+        "press",
+        &SyntheticContact::default().demonstrations().unwrap(),
+        &s,
+    )
+    .unwrap();
     let mut out = ForcePrediction::zeros(3, 3);
     let before = ALLOCS.load(Ordering::SeqCst);
     let mut acc = 0.0;

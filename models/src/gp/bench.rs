@@ -25,7 +25,10 @@ pub struct GpBenchSettings {
 
 impl Default for GpBenchSettings {
     fn default() -> Self {
-        Self { queries: 20_000, fit_repeats: 5 }
+        Self {
+            queries: 20_000,
+            fit_repeats: 5,
+        }
     }
 }
 
@@ -52,7 +55,10 @@ pub struct GpBenchReport {
 
 impl fmt::Display for GpBenchReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "GP force model benchmark (3-D pose, 3 force dims, mean+variance+gradients+Hessian)")?;
+        writeln!(
+            f,
+            "GP force model benchmark (3-D pose, 3 force dims, mean+variance+gradients+Hessian)"
+        )?;
         writeln!(f, "{:<34} {:>12}", "figure", "median")?;
         for (m, v) in [
             (25, self.predict_m25_us),
@@ -62,8 +68,16 @@ impl fmt::Display for GpBenchReport {
         ] {
             writeln!(f, "{:<34} {:>9.3} us", format!("predict, M = {m}"), v)?;
         }
-        writeln!(f, "{:<34} {:>9.3} s", format!("fit one mode ({} samples, M = 50)", self.fit_samples), self.fit_per_mode_s)?;
-        writeln!(f, "cost growth: mean and gradients O(M d), variance O(M^2) (dense K_y^-1 matvec)")
+        writeln!(
+            f,
+            "{:<34} {:>9.3} s",
+            format!("fit one mode ({} samples, M = 50)", self.fit_samples),
+            self.fit_per_mode_s
+        )?;
+        writeln!(
+            f,
+            "cost growth: mean and gradients O(M d), variance O(M^2) (dense K_y^-1 matvec)"
+        )
     }
 }
 
@@ -73,7 +87,11 @@ fn median(v: &mut [f64]) -> f64 {
     if n == 0 {
         return f64::NAN;
     }
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// A contact mode with M points and typical hyperparameters (prediction cost does not depend on the fit).
@@ -88,16 +106,31 @@ fn model_with_points(m: usize) -> Result<GpForceModel, GpError> {
         }
     }
     let idx = subsample_even(poses.len() / 3, m);
-    let inputs: Vec<f64> = idx.iter().flat_map(|&i| poses[3 * i..3 * i + 3].iter().copied()).collect();
+    let inputs: Vec<f64> = idx
+        .iter()
+        .flat_map(|&i| poses[3 * i..3 * i + 3].iter().copied())
+        .collect();
     let mut gps = Vec::new();
     for j in 0..3 {
         let mean = if j == 2 {
-            MeanFunction::Hinge { input: 2, side: HingeSide::Below, c1: 0.0, c2: 45_000.0, c3: -0.34 }
+            MeanFunction::Hinge {
+                input: 2,
+                side: HingeSide::Below,
+                c1: 0.0,
+                c2: 45_000.0,
+                c3: -0.34,
+            }
         } else {
             MeanFunction::Zero
         };
         let targets = idx.iter().map(|&i| forces[3 * i + j]).collect();
-        gps.push(ScalarGp::new(3, inputs.clone(), targets, Hyperparameters::typical(3), mean)?);
+        gps.push(ScalarGp::new(
+            3,
+            inputs.clone(),
+            targets,
+            Hyperparameters::typical(3),
+            mean,
+        )?);
     }
     GpForceModel::new("bench", gps)
 }
@@ -106,7 +139,13 @@ fn time_predictions(model: &GpForceModel, queries: usize) -> f64 {
     const BATCH: usize = 100;
     let mut rng = SplitMix64::new(7);
     let poses: Vec<[f64; 3]> = (0..BATCH)
-        .map(|_| [0.45 + 0.07 * rng.next_f64(), -0.03 + 0.05 * rng.next_f64(), -0.345 + 0.045 * rng.next_f64()])
+        .map(|_| {
+            [
+                0.45 + 0.07 * rng.next_f64(),
+                -0.03 + 0.05 * rng.next_f64(),
+                -0.345 + 0.045 * rng.next_f64(),
+            ]
+        })
         .collect();
     let mut out = ForcePrediction::zeros(3, 3);
     let batches = queries.div_ceil(BATCH).max(1);
@@ -133,7 +172,10 @@ pub fn run_gp_benchmark(settings: &GpBenchSettings) -> Result<GpBenchReport, GpE
     let spec = SyntheticContact::default();
     let demos = spec.demonstrations()?;
     let mut fit = FitSettings::new(3, 3);
-    fit.means[2] = MeanSpec::Hinge { input: 2, side: Some(HingeSide::Below) };
+    fit.means[2] = MeanSpec::Hinge {
+        input: 2,
+        side: Some(HingeSide::Below),
+    };
     let mut times = Vec::with_capacity(settings.fit_repeats);
     for _ in 0..settings.fit_repeats.max(1) {
         let t = Instant::now();

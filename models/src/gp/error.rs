@@ -92,5 +92,9 @@ pub enum GpError {
 
 /// Shorthand for an [`GpError::InvalidSetting`].
 pub(crate) fn invalid(field: impl Into<String>, value: impl std::fmt::Display, allowed: &str) -> GpError {
-    GpError::InvalidSetting { field: field.into(), value: value.to_string(), allowed: allowed.to_string() }
+    GpError::InvalidSetting {
+        field: field.into(),
+        value: value.to_string(),
+        allowed: allowed.to_string(),
+    }
 }

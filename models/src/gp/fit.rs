@@ -32,7 +32,12 @@ impl Demonstration {
         if !(1..=MAX_DIM).contains(&output_dim) {
             return Err(invalid("demonstration.output_dim", output_dim, "1..=6"));
         }
-        Ok(Self { input_dim, output_dim, poses: Vec::new(), forces: Vec::new() })
+        Ok(Self {
+            input_dim,
+            output_dim,
+            poses: Vec::new(),
+            forces: Vec::new(),
+        })
     }
 
     /// Appends one sample: pose (m, rad) and the force ON the tool (N, N m), both in the model's frame.
@@ -52,7 +57,11 @@ impl Demonstration {
             });
         }
         if pose.iter().chain(force).any(|v| !v.is_finite()) {
-            return Err(invalid("demonstration sample", format!("{pose:?} {force:?}"), "finite values"));
+            return Err(invalid(
+                "demonstration sample",
+                format!("{pose:?} {force:?}"),
+                "finite values",
+            ));
         }
         self.poses.extend_from_slice(pose);
         self.forces.extend_from_slice(force);
@@ -213,13 +222,21 @@ impl FitSettings {
     /// Checks every field; the error names the field and the allowed range.
     pub fn validate(&self) -> Result<(), GpError> {
         if !(1..=MAX_DIM).contains(&self.input_dim) {
-            return Err(invalid("fit.input_dim", self.input_dim, "1..=6 (3 or 6 for a pose)"));
+            return Err(invalid(
+                "fit.input_dim",
+                self.input_dim,
+                "1..=6 (3 or 6 for a pose)",
+            ));
         }
         if !(1..=MAX_DIM).contains(&self.output_dim) {
             return Err(invalid("fit.output_dim", self.output_dim, "1..=6"));
         }
         if !(2..=MAX_TRAINING_POINTS).contains(&self.points) {
-            return Err(invalid("fit.points", self.points, &format!("2..={MAX_TRAINING_POINTS}")));
+            return Err(invalid(
+                "fit.points",
+                self.points,
+                &format!("2..={MAX_TRAINING_POINTS}"),
+            ));
         }
         if self.means.len() != self.output_dim {
             return Err(GpError::ShapeMismatch {
@@ -249,7 +266,11 @@ impl FitSettings {
         }
         for (i, l) in p.length_scale.iter().enumerate() {
             if !(l.is_finite() && *l > 0.0) {
-                return Err(invalid(format!("fit.priors.length_scale[{i}]"), l, "finite and > 0"));
+                return Err(invalid(
+                    format!("fit.priors.length_scale[{i}]"),
+                    l,
+                    "finite and > 0",
+                ));
             }
         }
         for (name, v) in [
@@ -284,12 +305,19 @@ pub fn subsample_even(n: usize, m: usize) -> Vec<usize> {
     if m <= 1 {
         return vec![0; m.min(n)];
     }
-    (0..m).map(|i| ((i as f64) * (n - 1) as f64 / (m - 1) as f64).round() as usize).collect()
+    (0..m)
+        .map(|i| ((i as f64) * (n - 1) as f64 / (m - 1) as f64).round() as usize)
+        .collect()
 }
 
 /// Indices of `m` of the `n` row-major `poses` chosen greedily by posterior variance under `hyper`
 /// (pivoted Cholesky of `K + sigma_n^2 I`, O(n m^2)). Ties go to the earliest sample, so it is deterministic.
-pub fn subsample_greedy_variance(poses: &[f64], input_dim: usize, m: usize, hyper: &Hyperparameters) -> Vec<usize> {
+pub fn subsample_greedy_variance(
+    poses: &[f64],
+    input_dim: usize,
+    m: usize,
+    hyper: &Hyperparameters,
+) -> Vec<usize> {
     let n = poses.len() / input_dim.max(1);
     if m >= n {
         return (0..n).collect();
@@ -332,7 +360,11 @@ pub fn subsample_greedy_variance(poses: &[f64], input_dim: usize, m: usize, hype
 }
 
 /// Fits one mode: subsamples the demonstrations to `settings.points` and fits every force dimension.
-pub fn fit_mode(name: &str, demos: &[Demonstration], settings: &FitSettings) -> Result<GpForceModel, GpError> {
+pub fn fit_mode(
+    name: &str,
+    demos: &[Demonstration],
+    settings: &FitSettings,
+) -> Result<GpForceModel, GpError> {
     settings.validate()?;
     let (d, o) = (settings.input_dim, settings.output_dim);
     let mut poses = Vec::new();
@@ -357,7 +389,11 @@ pub fn fit_mode(name: &str, demos: &[Demonstration], settings: &FitSettings) -> 
     }
     let n = poses.len() / d;
     if n < 2 {
-        return Err(GpError::NotEnoughData { what: format!("mode `{name}`"), found: n, needed: 2 });
+        return Err(GpError::NotEnoughData {
+            what: format!("mode `{name}`"),
+            found: n,
+            needed: 2,
+        });
     }
     let idx = match settings.subsampling {
         Subsampling::Even => subsample_even(n, settings.points),
@@ -371,7 +407,10 @@ pub fn fit_mode(name: &str, demos: &[Demonstration], settings: &FitSettings) -> 
             subsample_greedy_variance(&poses, d, settings.points, &hyper)
         }
     };
-    let inputs: Vec<f64> = idx.iter().flat_map(|&i| poses[i * d..(i + 1) * d].iter().copied()).collect();
+    let inputs: Vec<f64> = idx
+        .iter()
+        .flat_map(|&i| poses[i * d..(i + 1) * d].iter().copied())
+        .collect();
     let mut gps = Vec::with_capacity(o);
     for (j, spec) in settings.means.iter().enumerate() {
         let targets: Vec<f64> = idx.iter().map(|&i| forces[i * o + j]).collect();
@@ -384,7 +423,10 @@ pub fn fit_mode(name: &str, demos: &[Demonstration], settings: &FitSettings) -> 
 
 fn rename_fit_error(e: GpError, what: &str) -> GpError {
     match e {
-        GpError::FitFailed { reason, .. } => GpError::FitFailed { what: what.into(), reason },
+        GpError::FitFailed { reason, .. } => GpError::FitFailed {
+            what: what.into(),
+            reason,
+        },
         other => other,
     }
 }
@@ -400,7 +442,12 @@ pub fn fit_dimension(
 ) -> Result<ScalarGp, GpError> {
     settings.validate()?;
     let data = NllData::new(input_dim, inputs, targets)?;
-    let fitter = Fitter { data: &data, settings, centre: settings.priors.centre(), stds: settings.priors.stds() };
+    let fitter = Fitter {
+        data: &data,
+        settings,
+        centre: settings.priors.centre(),
+        stds: settings.priors.stds(),
+    };
     let (theta, mean) = match *spec {
         MeanSpec::Zero => {
             let best = fitter.multistart(&MeanFunction::Zero, &fitter.starts(None))?;
@@ -419,7 +466,10 @@ pub fn fit_dimension(
                     best = Some(fit);
                 }
             }
-            let b = best.ok_or_else(|| GpError::FitFailed { what: "hinge".into(), reason: "no side".into() })?;
+            let b = best.ok_or_else(|| GpError::FitFailed {
+                what: "hinge".into(),
+                reason: "no side".into(),
+            })?;
             (b.theta, b.mean)
         }
     };
@@ -495,7 +545,12 @@ impl Fitter<'_> {
         }
         let mut rng = SplitMix64::new(self.settings.seed);
         while out.len() < n {
-            out.push(self.centre.iter().map(|c| c + 2.0 * rng.next_f64() - 1.0).collect());
+            out.push(
+                self.centre
+                    .iter()
+                    .map(|c| c + 2.0 * rng.next_f64() - 1.0)
+                    .collect(),
+            );
         }
         out
     }
@@ -519,31 +574,50 @@ impl Fitter<'_> {
     fn fit_hinge(&self, input: usize, side: HingeSide) -> Result<HingeFit, GpError> {
         const MIN_ACTIVE: usize = 3;
         let d = self.data.input_dim();
-        let mut xs: Vec<f64> = self.data.inputs().iter().skip(input).step_by(d).copied().collect();
+        let mut xs: Vec<f64> = self
+            .data
+            .inputs()
+            .iter()
+            .skip(input)
+            .step_by(d)
+            .copied()
+            .collect();
         xs.sort_by(f64::total_cmp);
         let m = xs.len();
         if m < MIN_ACTIVE + 2 {
-            return Err(GpError::NotEnoughData { what: "hinge fit".into(), found: m, needed: MIN_ACTIVE + 2 });
+            return Err(GpError::NotEnoughData {
+                what: "hinge fit".into(),
+                found: m,
+                needed: MIN_ACTIVE + 2,
+            });
         }
         // Keep at least MIN_ACTIVE points on the hinge's active side, or c2 is not identifiable.
         let (lo, hi) = match side {
             HingeSide::Above => (xs[0], xs[m - MIN_ACTIVE]),
             HingeSide::Below => (xs[MIN_ACTIVE - 1], xs[m - 1]),
         };
-        if !(hi > lo) {
+        if hi <= lo {
             return Err(GpError::NotEnoughData {
                 what: "hinge fit (distinct positions along the contact axis)".into(),
                 found: m,
                 needed: MIN_ACTIVE + 2,
             });
         }
-        let hinge = |c3: f64| MeanFunction::Hinge { input, side, c1: 0.0, c2: 0.0, c3 };
+        let hinge = |c3: f64| MeanFunction::Hinge {
+            input,
+            side,
+            c1: 0.0,
+            c2: 0.0,
+            c3,
+        };
         let quick_iters = 15.min(self.settings.max_iterations);
         let mut grad = vec![0.0; d + 2];
 
         // Stage 1: coarse grid, a short optimisation of the kernel from the prior centre at each kink.
         let g = self.settings.hinge_grid;
-        let grid: Vec<f64> = (0..g).map(|i| lo + (hi - lo) * i as f64 / (g - 1) as f64).collect();
+        let grid: Vec<f64> = (0..g)
+            .map(|i| lo + (hi - lo) * i as f64 / (g - 1) as f64)
+            .collect();
         let mut grid_f = vec![f64::INFINITY; g];
         let mut best_theta = self.centre.clone();
         let mut best_f = f64::INFINITY;
@@ -607,12 +681,21 @@ impl Fitter<'_> {
         let best = self.multistart(&hinge(c3_best), &starts)?;
         let (f, c) = self.objective(&hinge(c3_best), &best.x, &mut grad);
         if !f.is_finite() {
-            return Err(GpError::FitFailed { what: "hinge".into(), reason: "final likelihood not finite".into() });
+            return Err(GpError::FitFailed {
+                what: "hinge".into(),
+                reason: "final likelihood not finite".into(),
+            });
         }
         Ok(HingeFit {
             objective: f,
             theta: best.x,
-            mean: MeanFunction::Hinge { input, side, c1: c[0], c2: c[1], c3: c3_best },
+            mean: MeanFunction::Hinge {
+                input,
+                side,
+                c1: c[0],
+                c2: c[1],
+                c3: c3_best,
+            },
         })
     }
 }

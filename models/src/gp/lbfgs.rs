@@ -28,7 +28,7 @@ where
     let mut x_new = vec![0.0; n];
     let mut g_new = vec![0.0; n];
     let mut dir = vec![0.0; n];
-    let mut alpha_buf = vec![0.0; MEMORY];
+    let mut alpha_buf = [0.0; MEMORY];
 
     for _ in 0..max_iter {
         let gnorm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -137,6 +137,10 @@ mod tests {
             1e-10,
         )
         .unwrap();
-        assert!((m.x[0] - 1.0).abs() < 1e-5 && (m.x[1] - 1.0).abs() < 1e-5, "{:?}", m.x);
+        assert!(
+            (m.x[0] - 1.0).abs() < 1e-5 && (m.x[1] - 1.0).abs() < 1e-5,
+            "{:?}",
+            m.x
+        );
     }
 }

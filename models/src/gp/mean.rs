@@ -23,7 +23,11 @@ pub struct Hyperparameters {
 impl Hyperparameters {
     /// The authors' typical fit (REFERENCE.md section 1): length 0.1 m, signal variance 1 N^2, noise 13 N^2.
     pub fn typical(input_dim: usize) -> Self {
-        Self { length_scales: vec![0.1; input_dim], signal_variance: 1.0, noise_variance: 13.0 }
+        Self {
+            length_scales: vec![0.1; input_dim],
+            signal_variance: 1.0,
+            noise_variance: 13.0,
+        }
     }
 
     /// Checks sizes and ranges; `what` names the model in the error.
@@ -41,10 +45,18 @@ impl Hyperparameters {
             }
         }
         if !(self.signal_variance.is_finite() && self.signal_variance > 0.0) {
-            return Err(invalid(format!("{what}.signal_variance"), self.signal_variance, "finite and > 0"));
+            return Err(invalid(
+                format!("{what}.signal_variance"),
+                self.signal_variance,
+                "finite and > 0",
+            ));
         }
         if !(self.noise_variance.is_finite() && self.noise_variance > 0.0) {
-            return Err(invalid(format!("{what}.noise_variance"), self.noise_variance, "finite and > 0"));
+            return Err(invalid(
+                format!("{what}.noise_variance"),
+                self.noise_variance,
+                "finite and > 0",
+            ));
         }
         Ok(())
     }
@@ -106,10 +118,20 @@ impl MeanFunction {
     pub fn eval(&self, x: &[f64]) -> (f64, usize, f64) {
         match *self {
             MeanFunction::Zero => (0.0, 0, 0.0),
-            MeanFunction::Hinge { input, side, c1, c2, c3 } => {
+            MeanFunction::Hinge {
+                input,
+                side,
+                c1,
+                c2,
+                c3,
+            } => {
                 let s = side.sign();
                 let u = s * (x[input] - c3);
-                if u > 0.0 { (c1 + c2 * u, input, c2 * s) } else { (c1, input, 0.0) }
+                if u > 0.0 {
+                    (c1 + c2 * u, input, c2 * s)
+                } else {
+                    (c1, input, 0.0)
+                }
             }
         }
     }
@@ -125,7 +147,10 @@ impl MeanFunction {
 
     /// Checks the input index and that the constants are finite; `what` names the model in the error.
     pub fn validate(&self, input_dim: usize, what: &str) -> Result<(), GpError> {
-        if let MeanFunction::Hinge { input, c1, c2, c3, .. } = *self {
+        if let MeanFunction::Hinge {
+            input, c1, c2, c3, ..
+        } = *self
+        {
             if input >= input_dim || input >= MAX_DIM {
                 return Err(invalid(
                     format!("{what}.mean.input"),

@@ -26,7 +26,9 @@ impl GpForceModel {
         if name.is_empty() {
             return Err(invalid("mode.name", "\"\"", "a non-empty name"));
         }
-        let first = dims.first().ok_or_else(|| invalid(format!("mode `{name}`.dims"), "[]", "1..=6 GPs"))?;
+        let first = dims
+            .first()
+            .ok_or_else(|| invalid(format!("mode `{name}`.dims"), "[]", "1..=6 GPs"))?;
         if dims.len() > MAX_DIM {
             return Err(invalid(format!("mode `{name}`.dims"), dims.len(), "1..=6 GPs"));
         }
@@ -47,7 +49,11 @@ impl GpForceModel {
                 ));
             }
         }
-        Ok(Self { name: name.to_string(), input_dim, dims })
+        Ok(Self {
+            name: name.to_string(),
+            input_dim,
+            dims,
+        })
     }
 
     /// The mode's name.
@@ -66,7 +72,11 @@ impl GpForceModel {
     /// Checked prediction: an error if `x` has the wrong length or is not finite.
     pub fn try_predict(&self, x: &[f64]) -> Result<ForcePrediction, GpError> {
         if x.len() != self.input_dim {
-            return Err(GpError::ShapeMismatch { what: "pose".into(), expected: self.input_dim, found: x.len() });
+            return Err(GpError::ShapeMismatch {
+                what: "pose".into(),
+                expected: self.input_dim,
+                found: x.len(),
+            });
         }
         if x.iter().any(|v| !v.is_finite()) {
             return Err(invalid("pose", format!("{x:?}"), "finite values"));
@@ -118,8 +128,15 @@ pub struct ModelSet {
 impl ModelSet {
     /// A set of modes with the same input and output dimensions and distinct names.
     /// `frame` names the frame of poses and forces (e.g. `base`), the units are free text (`m, rad`; `N, Nm`).
-    pub fn new(frame: &str, pose_units: &str, force_units: &str, modes: Vec<GpForceModel>) -> Result<Self, GpError> {
-        let first = modes.first().ok_or_else(|| invalid("modes", "[]", "at least one mode"))?;
+    pub fn new(
+        frame: &str,
+        pose_units: &str,
+        force_units: &str,
+        modes: Vec<GpForceModel>,
+    ) -> Result<Self, GpError> {
+        let first = modes
+            .first()
+            .ok_or_else(|| invalid("modes", "[]", "at least one mode"))?;
         let (d, o) = (first.input_dim, first.dims.len());
         let mut names = HashSet::new();
         for (n, mode) in modes.iter().enumerate() {
@@ -138,7 +155,11 @@ impl ModelSet {
                 });
             }
             if !names.insert(mode.name.as_str()) {
-                return Err(invalid(format!("modes[{n}].name"), &mode.name, "a name not used by another mode"));
+                return Err(invalid(
+                    format!("modes[{n}].name"),
+                    &mode.name,
+                    "a name not used by another mode",
+                ));
             }
         }
         Ok(Self {
@@ -193,7 +214,11 @@ impl ModelSet {
                 .iter()
                 .map(|m| ModeFile {
                     name: m.name.clone(),
-                    inputs: m.dims[0].inputs().chunks_exact(m.input_dim).map(<[f64]>::to_vec).collect(),
+                    inputs: m.dims[0]
+                        .inputs()
+                        .chunks_exact(m.input_dim)
+                        .map(<[f64]>::to_vec)
+                        .collect(),
                     dims: m
                         .dims
                         .iter()
@@ -219,12 +244,19 @@ impl ModelSet {
                 reason: format!("field `format` is {format:?}, expected \"{MODEL_FILE_FORMAT}\""),
             });
         }
-        let version = value.get("version").and_then(|v| v.as_u64()).ok_or_else(|| GpError::NotAModelFile {
-            reason: "field `version` is missing or not a non-negative integer".into(),
-        })?;
+        let version =
+            value
+                .get("version")
+                .and_then(|v| v.as_u64())
+                .ok_or_else(|| GpError::NotAModelFile {
+                    reason: "field `version` is missing or not a non-negative integer".into(),
+                })?;
         // Check the version before the schema: a newer file may have fields this build cannot parse.
         if version > MODEL_FILE_VERSION {
-            return Err(GpError::NewerFormatVersion { found: version, supported: MODEL_FILE_VERSION });
+            return Err(GpError::NewerFormatVersion {
+                found: version,
+                supported: MODEL_FILE_VERSION,
+            });
         }
         let file: ModelFile = serde_json::from_value(value)?;
         file.build()
@@ -233,13 +265,18 @@ impl ModelSet {
     /// Writes the model file.
     pub fn save(&self, path: &Path) -> Result<(), GpError> {
         let text = self.to_json()?;
-        std::fs::write(path, text).map_err(|source| GpError::Io { path: path.display().to_string(), source })
+        std::fs::write(path, text).map_err(|source| GpError::Io {
+            path: path.display().to_string(),
+            source,
+        })
     }
 
     /// Reads a model file, see [`ModelSet::from_json`].
     pub fn load(path: &Path) -> Result<Self, GpError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| GpError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| GpError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_json(&text)
     }
 }
@@ -316,12 +353,19 @@ impl ModelFile {
                         found: dim.targets.len(),
                     });
                 }
-                dim.hyperparameters.validate(d, &format!("{at}.hyperparameters"))?;
+                dim.hyperparameters
+                    .validate(d, &format!("{at}.hyperparameters"))?;
                 dim.mean.validate(d, &at)?;
                 let gp = ScalarGp::new(d, inputs.clone(), dim.targets, dim.hyperparameters, dim.mean)
                     .map_err(|e| match e {
-                        GpError::NotPositiveDefinite { .. } => GpError::NotPositiveDefinite { what: at.clone() },
-                        GpError::TooManyPoints { found, max, .. } => GpError::TooManyPoints { what: at.clone(), found, max },
+                        GpError::NotPositiveDefinite { .. } => {
+                            GpError::NotPositiveDefinite { what: at.clone() }
+                        }
+                        GpError::TooManyPoints { found, max, .. } => GpError::TooManyPoints {
+                            what: at.clone(),
+                            found,
+                            max,
+                        },
                         other => other,
                     })?;
                 gps.push(gp);

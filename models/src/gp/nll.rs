@@ -33,7 +33,11 @@ impl NllData {
             });
         }
         if m < 2 {
-            return Err(GpError::NotEnoughData { what: "likelihood".into(), found: m, needed: 2 });
+            return Err(GpError::NotEnoughData {
+                what: "likelihood".into(),
+                found: m,
+                needed: 2,
+            });
         }
         let mut sqdiff = vec![0.0; input_dim * m * m];
         for k in 0..input_dim {
@@ -44,7 +48,12 @@ impl NllData {
                 }
             }
         }
-        Ok(Self { input_dim, inputs, targets, sqdiff })
+        Ok(Self {
+            input_dim,
+            inputs,
+            targets,
+            sqdiff,
+        })
     }
     /// Number of points M.
     pub fn len(&self) -> usize {
@@ -105,7 +114,15 @@ pub fn negative_log_likelihood(
         MeanFunction::Zero => nll_core(data, log_theta, MeanMode::Zero),
         MeanFunction::Hinge { c1, c2, .. } => {
             let basis = hinge_basis(data, mean);
-            nll_core(data, log_theta, MeanMode::Fixed { basis: &basis, c1, c2 })
+            nll_core(
+                data,
+                log_theta,
+                MeanMode::Fixed {
+                    basis: &basis,
+                    c1,
+                    c2,
+                },
+            )
         }
     }
 }
@@ -125,16 +142,25 @@ pub fn negative_log_likelihood_profiled(
 }
 
 fn hinge_basis(data: &NllData, mean: &MeanFunction) -> Vec<f64> {
-    data.inputs.chunks_exact(data.input_dim).map(|x| mean.basis(x)).collect()
+    data.inputs
+        .chunks_exact(data.input_dim)
+        .map(|x| mean.basis(x))
+        .collect()
 }
 
 fn nll_core(data: &NllData, log_theta: &[f64], mean: MeanMode<'_>) -> Result<NllValue, GpError> {
     let d = data.input_dim;
     let m = data.len();
     if log_theta.len() != d + 2 {
-        return Err(GpError::ShapeMismatch { what: "log_theta".into(), expected: d + 2, found: log_theta.len() });
+        return Err(GpError::ShapeMismatch {
+            what: "log_theta".into(),
+            expected: d + 2,
+            found: log_theta.len(),
+        });
     }
-    let not_pd = || GpError::NotPositiveDefinite { what: "likelihood".into() };
+    let not_pd = || GpError::NotPositiveDefinite {
+        what: "likelihood".into(),
+    };
     if log_theta.iter().any(|v| !v.is_finite() || v.abs() > 700.0) {
         return Err(not_pd());
     }
@@ -215,8 +241,8 @@ fn nll_core(data: &NllData, log_theta: &[f64], mean: MeanMode<'_>) -> Result<Nll
             let a = alpha[i] * alpha[j] - w[(i, j)];
             let akf = a * kf[i * m + j];
             g_sf += akf;
-            for k in 0..d {
-                grad[k] += akf * data.sqdiff[(k * m + i) * m + j];
+            for (k, gk) in grad.iter_mut().enumerate().take(d) {
+                *gk += akf * data.sqdiff[(k * m + i) * m + j];
             }
             if i == j {
                 g_sn += a;

@@ -59,10 +59,18 @@ impl ScalarGp {
         }
         let m = targets.len();
         if m == 0 {
-            return Err(GpError::NotEnoughData { what: what.into(), found: 0, needed: 1 });
+            return Err(GpError::NotEnoughData {
+                what: what.into(),
+                found: 0,
+                needed: 1,
+            });
         }
         if m > MAX_TRAINING_POINTS {
-            return Err(GpError::TooManyPoints { what: what.into(), found: m, max: MAX_TRAINING_POINTS });
+            return Err(GpError::TooManyPoints {
+                what: what.into(),
+                found: m,
+                max: MAX_TRAINING_POINTS,
+            });
         }
         if inputs.len() != m * input_dim {
             return Err(GpError::ShapeMismatch {
@@ -77,7 +85,11 @@ impl ScalarGp {
             return Err(super::error::invalid(format!("inputs[{i}]"), inputs[i], "finite"));
         }
         if let Some(i) = targets.iter().position(|v| !v.is_finite()) {
-            return Err(super::error::invalid(format!("targets[{i}]"), targets[i], "finite"));
+            return Err(super::error::invalid(
+                format!("targets[{i}]"),
+                targets[i],
+                "finite",
+            ));
         }
         let mut inv_l2 = [0.0; MAX_DIM];
         for (d, l) in hyper.length_scales.iter().enumerate() {
@@ -104,7 +116,16 @@ impl ScalarGp {
         if alpha.iter().chain(&k_inv).any(|v| !v.is_finite()) {
             return Err(GpError::NotPositiveDefinite { what: what.into() });
         }
-        Ok(Self { input_dim, inputs, targets, hyper, mean, inv_l2, alpha, k_inv })
+        Ok(Self {
+            input_dim,
+            inputs,
+            targets,
+            hyper,
+            mean,
+            inv_l2,
+            alpha,
+            k_inv,
+        })
     }
 
     /// Number of pose dimensions.
@@ -156,6 +177,7 @@ impl ScalarGp {
     }
 
     // The input dimension is a const generic so the per-point loops over D unroll (3-D is the common case).
+    #[allow(clippy::needless_range_loop)] // The symmetric Hessian triangle reads clearest with indices.
     fn predict_d<const D: usize>(&self, x: &[f64], out: &mut ForcePrediction, row: usize) {
         let m = self.targets.len();
         let mut xq = [0.0; D];
@@ -193,7 +215,11 @@ impl ScalarGp {
         // Eq. 2 variance: sf2 - k^T K_y^-1 k; d/dx = -2 sum_i (K_y^-1 k)_i dk_i/dx = 2 sum_i w_i k_i q_i.
         let kv = &kbuf[..m];
         let mut wbuf = [0.0f64; MAX_TRAINING_POINTS];
-        pulp::Arch::new().dispatch(KinvTimesK { k_inv: &self.k_inv, k: kv, w: &mut wbuf[..m] });
+        pulp::Arch::new().dispatch(KinvTimesK {
+            k_inv: &self.k_inv,
+            k: kv,
+            w: &mut wbuf[..m],
+        });
         let mut quad = 0.0;
         let mut vg = [0.0; D];
         for ((ki, wi), xi) in kv.iter().zip(&wbuf[..m]).zip(self.inputs.chunks_exact(D)) {
