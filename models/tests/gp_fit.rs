@@ -193,3 +193,33 @@ fn six_dimensional_pose_fit_predicts() {
     assert!((p.mean[0] - 5.0 * 3.0f64.sin()).abs() < 2.0, "{}", p.mean[0]);
     assert!(p.variance.iter().take(3).all(|v| v.is_finite() && *v >= 0.0));
 }
+
+#[test]
+fn recovers_the_papers_three_stiffnesses_over_seeds() {
+    // Section 5.4: 15, 45 and 126 N/mm; several noise seeds each.
+    for stiffness in [15_000.0f64, 45_000.0, 126_000.0] {
+        for seed in [10, 11, 12] {
+            // Keep the peak force in the range of the experiments (about 50-150 N).
+            let penetration = (90.0 / stiffness).min(0.004);
+            let spec = SyntheticContact {
+                stiffness,
+                seed,
+                penetration,
+                ..SyntheticContact::default()
+            };
+            let demos = spec.demonstrations().unwrap();
+            let model = fit_mode(
+                "contact",
+                &demos,
+                &contact_settings(Some(HingeSide::Below), Subsampling::Even),
+            )
+            .unwrap();
+            let (_, _, c2, c3) = hinge_of(&model);
+            assert!((c3 - -0.34).abs() < 0.005, "k={stiffness} seed={seed}: kink {c3}");
+            assert!(
+                (c2 - stiffness).abs() < 0.1 * stiffness,
+                "k={stiffness} seed={seed}: slope {c2}"
+            );
+        }
+    }
+}

@@ -40,7 +40,8 @@ impl Demonstration {
         })
     }
 
-    /// Appends one sample: pose (m, rad) and the force ON the tool (N, N m), both in the model's frame.
+    /// Appends one sample `{x_i, f_i}` of eq. 2's dataset: pose (m, rad) and the force ON the tool (N, N m),
+    /// both in the model's frame.
     pub fn push(&mut self, pose: &[f64], force: &[f64]) -> Result<(), GpError> {
         if pose.len() != self.input_dim {
             return Err(GpError::ShapeMismatch {
@@ -297,7 +298,8 @@ impl FitSettings {
     }
 }
 
-/// Indices of `m` samples out of `n`, evenly spaced (first and last included).
+/// Indices of `m` samples out of `n`, evenly spaced (first and last included): the dataset D of eq. 2 as
+/// the authors built it (50 points per model).
 pub fn subsample_even(n: usize, m: usize) -> Vec<usize> {
     if m >= n {
         return (0..n).collect();
@@ -310,7 +312,7 @@ pub fn subsample_even(n: usize, m: usize) -> Vec<usize> {
         .collect()
 }
 
-/// Indices of `m` of the `n` row-major `poses` chosen greedily by posterior variance under `hyper`
+/// Indices of `m` of the `n` row-major `poses` chosen greedily by the posterior variance of eq. 2 under `hyper`
 /// (pivoted Cholesky of `K + sigma_n^2 I`, O(n m^2)). Ties go to the earliest sample, so it is deterministic.
 pub fn subsample_greedy_variance(
     poses: &[f64],
@@ -359,7 +361,8 @@ pub fn subsample_greedy_variance(
     picks
 }
 
-/// Fits one mode: subsamples the demonstrations to `settings.points` and fits every force dimension.
+/// Fits one mode n (section 3.1.1): subsamples the demonstrations to `settings.points` and fits every force
+/// dimension independently (eqs. 1-3, hyperparameters by penalised negative log-likelihood).
 pub fn fit_mode(
     name: &str,
     demos: &[Demonstration],

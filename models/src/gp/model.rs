@@ -69,7 +69,8 @@ impl GpForceModel {
         self.dims[0].len()
     }
 
-    /// Checked prediction: an error if `x` has the wrong length or is not finite.
+    /// Checked prediction of eq. 2 (see [`ForceModel::predict_into`]): an error if `x` has the wrong length or
+    /// is not finite.
     pub fn try_predict(&self, x: &[f64]) -> Result<ForcePrediction, GpError> {
         if x.len() != self.input_dim {
             return Err(GpError::ShapeMismatch {

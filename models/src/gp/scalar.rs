@@ -20,6 +20,11 @@ pub const MAX_TRAINING_POINTS: usize = 256;
 /// contiguous rows (vectorisable, no triangular solve, no scratch beyond a stack array of `k_*`),
 /// and at M <= 200 the conditioning of `K_y` (noise variance >= 1e-6 relative) makes the explicit inverse
 /// as accurate as two triangular solves for our purposes (checked against scikit-learn to 1e-9).
+///
+/// Cost of one prediction per force dimension: M kernel evaluations (one `exp` each) and O(M d) for the mean
+/// and its gradient, O(M d^2) for the mean Hessian, O(M^2) for the variance and its gradient (one dense
+/// `K_y^-1 k_*` product). The O(M^2) term dominates from M of about 50 up, as the paper's fig. 5 found for the
+/// MPC solve time.
 #[derive(Debug, Clone)]
 pub struct ScalarGp {
     input_dim: usize,
