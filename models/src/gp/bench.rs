@@ -76,7 +76,7 @@ impl fmt::Display for GpBenchReport {
         )?;
         writeln!(
             f,
-            "cost growth: mean and gradients O(M d), variance O(M^2) (dense K_y^-1 matvec)"
+            "cost growth: mean and gradient O(M d), mean Hessian O(M d^2), variance and gradient O(M^2) (dense K_y^-1 k)"
         )
     }
 }
