@@ -114,6 +114,7 @@ pub enum MeanFunction {
 impl MeanFunction {
     /// Value `m(x)` and its derivative along its input: `(m, k, dm/dx_k)` (eq. 3). For `Zero`, `k = 0`
     /// and the derivative is 0. The second derivative is 0 almost everywhere (the kink's Dirac is dropped).
+    /// An `x` too short for the hinge's input gives NaN.
     #[inline]
     pub fn eval(&self, x: &[f64]) -> (f64, usize, f64) {
         match *self {
@@ -125,8 +126,11 @@ impl MeanFunction {
                 c2,
                 c3,
             } => {
+                let Some(xk) = x.get(input) else {
+                    return (f64::NAN, 0, f64::NAN);
+                };
                 let s = side.sign();
-                let u = s * (x[input] - c3);
+                let u = s * (xk - c3);
                 if u > 0.0 {
                     (c1 + c2 * u, input, c2 * s)
                 } else {
@@ -141,7 +145,9 @@ impl MeanFunction {
     pub fn basis(&self, x: &[f64]) -> f64 {
         match *self {
             MeanFunction::Zero => 0.0,
-            MeanFunction::Hinge { input, side, c3, .. } => (side.sign() * (x[input] - c3)).max(0.0),
+            MeanFunction::Hinge { input, side, c3, .. } => x
+                .get(input)
+                .map_or(f64::NAN, |xk| (side.sign() * (xk - c3)).max(0.0)),
         }
     }
 

@@ -167,10 +167,18 @@ impl ScalarGp {
     }
 
     /// Predicts mean, latent variance (no observation noise) and their derivatives at `x` into row `row` of
-    /// `out` (eq. 2, differentiated analytically). `x` must hold `input_dim` values (checked by the caller).
-    /// Allocation-free.
+    /// `out` (eq. 2, differentiated analytically). Allocation-free. An `x` shorter than `input_dim` gives a
+    /// NaN mean and variance; a `row` >= [`MAX_DIM`] is ignored.
     #[inline]
     pub fn predict_row_into(&self, x: &[f64], out: &mut ForcePrediction, row: usize) {
+        if row >= MAX_DIM {
+            return;
+        }
+        if x.len() < self.input_dim {
+            out.mean[row] = f64::NAN;
+            out.variance[row] = f64::NAN;
+            return;
+        }
         match self.input_dim {
             1 => self.predict_d::<1>(x, out, row),
             2 => self.predict_d::<2>(x, out, row),
