@@ -363,6 +363,21 @@ pub fn subsample_greedy_variance(
 
 /// Fits one mode n (section 3.1.1): subsamples the demonstrations to `settings.points` and fits every force
 /// dimension independently (eqs. 1-3, hyperparameters by penalised negative log-likelihood).
+///
+/// ```
+/// use comanip_models::{FitSettings, ForceModel, ForcePrediction, HingeSide, MeanSpec, ModelSet, SyntheticContact, fit_mode};
+///
+/// let demos = SyntheticContact::default().demonstrations()?; // a press into a surface at z = -0.34 m
+/// let mut settings = FitSettings::new(3, 3);
+/// settings.means[2] = MeanSpec::Hinge { input: 2, side: Some(HingeSide::Below) }; // eq. 3 on z
+/// let mode = fit_mode("press", &demos, &settings)?;
+/// let mut out = ForcePrediction::zeros(3, 3);
+/// mode.predict_into(&[0.47, 0.0, -0.341], &mut out); // 1 mm into the surface
+/// assert!(out.mean[2] > 20.0 && out.mean_grad[2][2] < -30_000.0); // pushes back, stiffness about 45 N/mm
+/// let json = ModelSet::new("base", "m", "N", vec![mode])?.to_json()?;
+/// assert!(ModelSet::from_json(&json).is_ok());
+/// # Ok::<(), comanip_models::GpError>(())
+/// ```
 pub fn fit_mode(
     name: &str,
     demos: &[Demonstration],

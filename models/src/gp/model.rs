@@ -118,6 +118,24 @@ pub const MODEL_FILE_VERSION: u64 = 1;
 const MODEL_FILE_FORMAT: &str = "comanip-gp-force-models";
 
 /// All modes' GP force models, with the frame and units they are expressed in.
+///
+/// The model file (JSON, [`ModelSet::save`] / [`ModelSet::load`]) stores what is needed to rebuild every GP,
+/// never derived matrices:
+///
+/// ```text
+/// { "format": "comanip-gp-force-models", "version": 1, "frame": "base", "pose_units": "m",
+///   "force_units": "N", "input_dim": 3, "output_dim": 3,
+///   "modes": [ { "name": "press",
+///                "inputs": [[x, y, z], ...],                       // M training poses
+///                "dims": [ { "hyperparameters": { "length_scales": [..], "signal_variance": s,
+///                                                 "noise_variance": n },
+///                            "mean": { "kind": "zero" }            // or { "kind": "hinge", "input": 2,
+///                                                                  //   "side": "below", "c1", "c2", "c3" }
+///                            "targets": [f, ...] }, ... ] } ] }   // M forces per dimension
+/// ```
+///
+/// A reader refuses a larger `version` ([`GpError::NewerFormatVersion`]) before parsing the rest, and any
+/// inconsistent size with a [`GpError::ShapeMismatch`] that names the field (`modes[1].dims[2].targets`).
 #[derive(Debug, Clone)]
 pub struct ModelSet {
     frame: String,
