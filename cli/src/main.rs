@@ -1,1 +1,54 @@
-fn main() {}
+//! `comanip`: one command for the whole cell. It only parses arguments and wires the libraries that do the work.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use comanip_bus::ConnectArgs;
+
+mod cmd;
+
+/// Model predictive impedance control for human-robot co-manipulation.
+#[derive(Debug, Parser)]
+#[command(name = "comanip", version, about, propagate_version = true)]
+struct Cli {
+    #[command(flatten)]
+    connect: ConnectArgs,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the cell's zenoh router (no zenohd needed); listens on tcp/127.0.0.1:7447 unless -l says otherwise.
+    Router,
+    /// List every stream: key, message type, rate and QoS.
+    Topics(cmd::topics::Args),
+    /// Print each message of a stream as one JSON line (like `ros2 topic echo`).
+    Echo(cmd::echo::Args),
+    /// Publish a message given as JSON on a stream (like `ros2 topic pub`).
+    #[command(name = "pub")]
+    Pub(cmd::publish::Args),
+    /// Show the cell's running services (liveliness tokens).
+    Services(cmd::services::Args),
+    /// Run a benchmark and print a table, or one JSON object with --json.
+    Bench(cmd::bench::Args),
+    /// Run the whole cell with the simulated robot in one process.
+    Demo,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Router => cmd::router::run(&cli.connect),
+        Command::Topics(args) => cmd::topics::run(&cli.connect, &args),
+        Command::Echo(args) => cmd::echo::run(&cli.connect, &args),
+        Command::Pub(args) => cmd::publish::run(&cli.connect, &args),
+        Command::Services(args) => cmd::services::run(&cli.connect, &args),
+        Command::Bench(args) => cmd::bench::run(&cli.connect, args),
+        Command::Demo => {
+            anyhow::bail!(
+                "`comanip demo` is not built yet: it needs the services, the simulator and the planner \
+                 (issue 6). The bus, protocol and tools (router, topics, echo, services, bench bus) work."
+            )
+        }
+    }
+}

@@ -99,6 +99,7 @@ impl<M: Message> Stream<M> {
             description: self.description,
             def: M::DEF,
             decode_json: decode_json::<M>,
+            encode_json: encode_json::<M>,
         }
     }
 }
@@ -118,6 +119,8 @@ pub struct StreamInfo {
     pub def: &'static crate::MsgDef,
     /// Decodes and validates a payload of this stream into JSON.
     pub decode_json: fn(&[u8]) -> Result<serde_json::Value, DecodeError>,
+    /// Builds a message of this stream from JSON (missing fields are errors), validates and encodes it.
+    pub encode_json: fn(&serde_json::Value) -> Result<Vec<u8>, DecodeError>,
 }
 
 impl StreamInfo {
@@ -141,6 +144,12 @@ impl StreamInfo {
 fn decode_json<M: Message>(payload: &[u8]) -> Result<serde_json::Value, DecodeError> {
     let message: M = decode(payload)?;
     serde_json::to_value(&message).map_err(|e| DecodeError::Malformed(e.to_string()))
+}
+
+fn encode_json<M: Message>(json: &serde_json::Value) -> Result<Vec<u8>, DecodeError> {
+    let message: M =
+        serde_json::from_value(json.clone()).map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    Ok(crate::encode(&message)?)
 }
 
 fn check_cell(cell: &str) -> Result<(), BadCellName> {

@@ -263,4 +263,9 @@ fn every_stream_has_a_unique_key_and_decodes_its_type() {
     let json = (streams::FT_RAW.info().decode_json)(&bytes).unwrap();
     assert_eq!(json["wrench"]["force"]["x"], 0.0);
     assert!((streams::ROBOT_STATE.info().decode_json)(&bytes).is_err());
+    let again = (streams::FT_RAW.info().encode_json)(&json).unwrap();
+    assert_eq!(again, bytes);
+    let mut nan = json.clone();
+    nan["wrench"]["force"]["x"] = serde_json::json!("nan");
+    assert!((streams::FT_RAW.info().encode_json)(&nan).is_err());
 }

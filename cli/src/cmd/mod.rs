@@ -1,0 +1,15 @@
+//! One module per subcommand; each only turns arguments into library calls.
+
+pub mod bench;
+pub mod echo;
+pub mod publish;
+pub mod router;
+pub mod services;
+pub mod topics;
+
+/// Blocks until the process is asked to stop (SIGINT or SIGTERM end it with their default action).
+pub fn park_forever() -> ! {
+    loop {
+        std::thread::park();
+    }
+}
