@@ -9,6 +9,7 @@
 //!   decode, validate and count every sample, and drop bad ones without dying ([`SubscriberStats`]).
 //! - Liveliness: [`Bus::declare_alive`] puts a token `comanip/<cell>/@alive/<service>` for a running service;
 //!   [`Bus::watch_services`] reports services appearing and vanishing; [`Bus::alive_services`] lists them.
+//! - [`Shutdown`]: the stop flag every service loop checks.
 //! - [`bench`]: the bus benchmark behind `comanip bench bus`.
 //!
 //! ```no_run
@@ -27,6 +28,7 @@ mod error;
 mod liveliness;
 mod publisher;
 mod session;
+mod shutdown;
 mod subscriber;
 
 pub use config::{ConnectArgs, DEFAULT_ROUTER_ENDPOINT, Mode};
@@ -34,6 +36,7 @@ pub use error::BusError;
 pub use liveliness::{AliveToken, ServiceEvent, ServiceWatcher};
 pub use publisher::{Publisher, RawPublisher};
 pub use session::Bus;
+pub use shutdown::Shutdown;
 pub use subscriber::{Latest, RawSample, Received, Receiver, StatsSnapshot, SubscriberStats, Subscription};
 
 /// Nanoseconds since the Unix epoch on the wall clock (the receive-time stamp of samples).
