@@ -1,1 +1,30 @@
-//! The GP-MPC planner: force reference and admittance planned by SQP.
+//! The GP-MPC planner (paper section 4): force reference and admittance planned by SQP.
+//!
+//! [`Planner`] solves the multiple-shooting problem of eq. 13 with the stage cost of eq. 14, the human joint
+//! torque cost (eq. 15), the disturbance cost (eqs. 16-17), the force chance constraint (eq. 18) and the
+//! well-damped constraint (eq. 20), over the stochastic admittance dynamics of eqs. 7-9 from
+//! [`comanip_models`], for N modes weighted by the belief. [`PlannerSettings`] holds every weight, bound and
+//! constraint (validated in one place); a call returns a [`Plan`] with a [`SolveStatus`]. [`ProblemFile`] is the
+//! JSON problem (models, settings, initial impedance, a replay of states); [`run_planner_benchmark`] replays
+//! the paper's Table 2 rows. The formulation, settings and status codes are documented in `mpc/README.md`.
+#![deny(missing_docs)]
+
+mod bench;
+mod model;
+mod planner;
+mod problem;
+mod qp;
+mod settings;
+
+pub use bench::{BenchRow, PlannerBenchReport, PlannerBenchSettings, run_planner_benchmark, table2_rows};
+pub use model::{AnalyticContact, AnalyticModel, PlannerModel};
+pub use planner::{Plan, Planner, PlannerError, PlannerInput, SolveStatus};
+pub use problem::{
+    ModelSpec, PROBLEM_FILE_VERSION, ProblemError, ProblemFile, ReplayRecord, ReplaySummary, builtin_analytic_mode,
+    builtin_gp_models, builtin_problem, builtin_replay, read_problem, run_replay, write_problem,
+};
+pub use qp::{DenseIpm, DenseQp, QpSolution, QpStatus, solve_clarabel};
+pub use settings::{
+    Bounds, ChanceConstraint, CostWeights, DisturbanceCost, ForceCost, ImpedanceSchedule, JointTorqueCost,
+    PlannerSettings, QpBackend, SettingsError, SolveMode, SolverSettings, WellDamped,
+};

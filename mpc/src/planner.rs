@@ -1,0 +1,1344 @@
+//! The SQP planner: multiple-shooting NLP of eq. 13, condensed Gauss-Newton QPs, warm start, RTI, status.
+use std::time::Instant;
+
+use comanip_models::dynamics::axis_coefficients;
+use comanip_models::{
+    Admittance, ChanceQuantile, Discretisation, ForcePrediction, MAX_DIM, StepJacobian, StochasticState,
+    contact_stiffness, contact_stiffness_gradient, h2_free_closed_form, step,
+};
+
+use crate::model::PlannerModel;
+use crate::qp::{DenseIpm, DenseQp, QpSolution, QpStatus, solve_clarabel};
+use crate::settings::{ForceCost, ImpedanceSchedule, PlannerSettings, QpBackend, SettingsError, SolveMode};
+
+/// Errors building a planner or of a malformed call (numerical trouble is a [`SolveStatus`], never an error).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlannerError {
+    /// A setting is out of range.
+    #[error(transparent)]
+    Settings(#[from] SettingsError),
+    /// The force models do not fit the settings.
+    #[error("force model: {0}")]
+    Model(String),
+    /// An input of [`Planner::solve`] has the wrong length or a non-finite value.
+    #[error("planner input `{field}`: {reason}")]
+    Input {
+        /// The input field.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// Outcome of one planner call.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolveStatus {
+    /// KKT residual below the tolerance, every soft constraint satisfied.
+    Converged,
+    /// Iteration limit (always after one RTI step unless already converged); the plan is feasible for the bounds.
+    IterationLimit,
+    /// A soft constraint (chance, well-damped) is violated at the plan: no plan satisfies it within the bounds
+    /// and rate limits, the exact penalty chose the least violation.
+    Softened,
+    /// The QP failed (numerical trouble); the plan is the shifted previous plan clamped into the bounds.
+    Failed,
+}
+
+/// The inputs of one planner call: the measured state, the belief and the impedance currently rendered.
+#[derive(Debug, Clone, Copy)]
+pub struct PlannerInput<'a> {
+    /// Tool pose (m), `dim` entries.
+    pub pose: &'a [f64],
+    /// Tool velocity (m/s), `dim` entries.
+    pub velocity: &'a [f64],
+    /// Belief over the modes (sums to 1), one entry per mode.
+    pub belief: &'a [f64],
+    /// Mass currently rendered per axis (kg).
+    pub mass: &'a [f64],
+    /// Damping currently rendered per axis (Ns/m).
+    pub damping: &'a [f64],
+}
+
+/// The plan of one call.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Plan {
+    /// Axes.
+    pub dim: usize,
+    /// Horizon steps.
+    pub horizon: usize,
+    /// Modes.
+    pub modes: usize,
+    /// Force reference per step, `horizon x dim` (N). Send step 0.
+    pub force_reference: Vec<f64>,
+    /// Mass in effect during each step, `horizon x dim` (kg).
+    pub mass: Vec<f64>,
+    /// Damping in effect during each step, `horizon x dim` (Ns/m).
+    pub damping: Vec<f64>,
+    /// Predicted state per mode and step `0..=horizon` (step 0 is the measured state).
+    pub predicted: Vec<StochasticState>,
+    /// Status.
+    pub status: SolveStatus,
+    /// SQP iterations of this call.
+    pub sqp_iterations: usize,
+    /// QP (interior-point) iterations summed over the SQP iterations.
+    pub qp_iterations: usize,
+    /// Objective at the plan.
+    pub objective: f64,
+    /// KKT residual at the plan (scaled units), from the last QP.
+    pub kkt_residual: f64,
+    /// Largest soft-constraint violation at the plan (N for chance, Ns/m for well-damped).
+    pub max_violation: f64,
+    /// Wall time of the call (s).
+    pub solve_time_s: f64,
+}
+
+impl Plan {
+    /// Force reference of step `k`.
+    pub fn force_reference_at(&self, k: usize) -> &[f64] {
+        &self.force_reference[k * self.dim..(k + 1) * self.dim]
+    }
+    /// Mass of step `k`.
+    pub fn mass_at(&self, k: usize) -> &[f64] {
+        &self.mass[k * self.dim..(k + 1) * self.dim]
+    }
+    /// Damping of step `k`.
+    pub fn damping_at(&self, k: usize) -> &[f64] {
+        &self.damping[k * self.dim..(k + 1) * self.dim]
+    }
+    /// Predicted state of mode `mode` after `k` steps.
+    pub fn predicted_state(&self, mode: usize, k: usize) -> &StochasticState {
+        &self.predicted[mode * (self.horizon + 1) + k]
+    }
+}
+
+/// Scaling of the decision variables in the QP (physical = scale * scaled).
+const SCALE_FORCE: f64 = 10.0;
+const SCALE_MASS: f64 = 1.0;
+const SCALE_DAMPING: f64 = 100.0;
+
+/// Objective, merit and constraint values of one trajectory.
+#[derive(Debug, Clone, Copy, Default)]
+struct Eval {
+    objective: f64,
+    penalty: f64,
+    max_violation: f64,
+}
+
+/// The GP-MPC planner. Build once with [`Planner::new`], call [`Planner::solve`] every control period.
+pub struct Planner {
+    s: PlannerSettings,
+    model: PlannerModel,
+    n: usize,
+    h: usize,
+    modes: usize,
+    segs: usize,
+    nfr: usize,
+    nz: usize,
+    ns: usize,
+    n_chance: usize,
+    n_wd: usize,
+    n_range: usize,
+    kappa: f64,
+    disc: Discretisation,
+    // Parameters of the current call.
+    x0: StochasticState,
+    m0: [f64; MAX_DIM],
+    d0: [f64; MAX_DIM],
+    belief: Vec<f64>,
+    // Iterate.
+    z: Vec<f64>,
+    states: Vec<StochasticState>,
+    z_trial: Vec<f64>,
+    states_trial: Vec<StochasticState>,
+    z_prev: Vec<f64>,
+    have_prev: bool,
+    // Linearisation.
+    preds: Vec<ForcePrediction>,
+    jacs: Vec<StepJacobian>,
+    sens: Vec<f64>,
+    off: Vec<f64>,
+    amat: Vec<f64>,
+    row: Vec<f64>,
+    scale: Vec<f64>,
+    qp: DenseQp,
+    sol: QpSolution,
+    ipm: DenseIpm,
+    plan: Plan,
+}
+
+fn seg_of(schedule: ImpedanceSchedule, k: usize) -> usize {
+    match schedule {
+        ImpedanceSchedule::Held => 0,
+        ImpedanceSchedule::PerStep => k,
+    }
+}
+
+impl Planner {
+    /// A planner for `model` (one force model per mode) with validated `settings`.
+    pub fn new(model: PlannerModel, settings: PlannerSettings) -> Result<Self, PlannerError> {
+        settings.validate()?;
+        let n = settings.dim;
+        let modes = model.modes();
+        if modes == 0 {
+            return Err(PlannerError::Model("no modes".into()));
+        }
+        if model.input_dim() < n || model.output_dim() < n {
+            return Err(PlannerError::Model(format!(
+                "models map {} -> {} dimensions, the planner needs {n} -> {n}",
+                model.input_dim(),
+                model.output_dim()
+            )));
+        }
+        if let PlannerModel::Analytic(ms) = &model {
+            for m in ms {
+                m.validate(n).map_err(PlannerError::Model)?;
+            }
+        }
+        let h = settings.horizon;
+        let segs = match settings.impedance_schedule {
+            ImpedanceSchedule::Held => 1,
+            ImpedanceSchedule::PerStep => h,
+        };
+        let nfr = h * n;
+        let nz = nfr + 2 * segs * n;
+        let ns = 5 * n;
+        let chance_axes = settings.chance.axes.iter().filter(|a| **a).count();
+        let wd_axes = settings.well_damped.axes.iter().filter(|a| **a).count();
+        let n_chance = if settings.chance.enabled { modes * chance_axes } else { 0 };
+        let n_wd = if settings.well_damped.enabled { modes * h * wd_axes } else { 0 };
+        let n_range = match settings.impedance_schedule {
+            ImpedanceSchedule::Held => 0,
+            ImpedanceSchedule::PerStep => 4 * h * n,
+        };
+        let m_cap = n_chance + n_wd + n_range;
+        let kappa = settings.chance.quantile.kappa();
+        let mut scale = vec![SCALE_FORCE; nz];
+        for j in nfr..nfr + segs * n {
+            scale[j] = SCALE_MASS;
+        }
+        for j in nfr + segs * n..nz {
+            scale[j] = SCALE_DAMPING;
+        }
+        let zero = StochasticState::deterministic(n, &[], &[]);
+        let disc = Discretisation {
+            dt: settings.dt,
+            integrator: settings.integrator,
+        };
+        let mut ipm = DenseIpm::new(nz, m_cap);
+        ipm.max_iterations = settings.solver.qp_max_iterations;
+        Ok(Self {
+            n,
+            h,
+            modes,
+            segs,
+            nfr,
+            nz,
+            ns,
+            n_chance,
+            n_wd,
+            n_range,
+            kappa,
+            disc,
+            x0: zero,
+            m0: [0.0; MAX_DIM],
+            d0: [0.0; MAX_DIM],
+            belief: vec![1.0 / modes as f64; modes],
+            z: vec![0.0; nz],
+            states: vec![zero; modes * h],
+            z_trial: vec![0.0; nz],
+            states_trial: vec![zero; modes * h],
+            z_prev: vec![0.0; nz],
+            have_prev: false,
+            preds: vec![ForcePrediction::zeros(n, n); modes * (h + 1)],
+            jacs: vec![StepJacobian::zeros(); modes * h],
+            sens: vec![0.0; modes * h * ns * nz],
+            off: vec![0.0; modes * h * ns],
+            amat: vec![0.0; ns * ns],
+            row: vec![0.0; nz],
+            scale,
+            qp: DenseQp::with_capacity(nz, m_cap),
+            sol: QpSolution::with_capacity(nz, m_cap),
+            ipm,
+            plan: Plan {
+                dim: n,
+                horizon: h,
+                modes,
+                force_reference: vec![0.0; h * n],
+                mass: vec![0.0; h * n],
+                damping: vec![0.0; h * n],
+                predicted: vec![zero; modes * (h + 1)],
+                status: SolveStatus::IterationLimit,
+                sqp_iterations: 0,
+                qp_iterations: 0,
+                objective: 0.0,
+                kkt_residual: 0.0,
+                max_violation: 0.0,
+                solve_time_s: 0.0,
+            },
+            model,
+            s: settings,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &PlannerSettings {
+        &self.s
+    }
+
+    /// Number of modes.
+    pub fn modes(&self) -> usize {
+        self.modes
+    }
+
+    /// The last plan.
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// Forgets the warm start (the next call starts from zero force reference and unchanged impedance).
+    pub fn reset(&mut self) {
+        self.have_prev = false;
+    }
+
+    /// Number of condensed decision variables (force references and impedance changes).
+    pub fn decision_dim(&self) -> usize {
+        self.nz
+    }
+
+    /// The decision vector of the last plan: `[f_r (H x dim), dM (segments x dim), dD (segments x dim)]`.
+    pub fn decision(&self) -> &[f64] {
+        &self.z
+    }
+
+    fn check_input(&self, inp: &PlannerInput) -> Result<(), PlannerError> {
+        let n = self.n;
+        let fields: [(&'static str, &[f64], usize); 5] = [
+            ("pose", inp.pose, n),
+            ("velocity", inp.velocity, n),
+            ("belief", inp.belief, self.modes),
+            ("mass", inp.mass, n),
+            ("damping", inp.damping, n),
+        ];
+        for (field, v, len) in fields {
+            if v.len() != len {
+                return Err(PlannerError::Input {
+                    field,
+                    reason: format!("{} entries, expected {len}", v.len()),
+                });
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(PlannerError::Input {
+                    field,
+                    reason: "non-finite value".into(),
+                });
+            }
+        }
+        if inp.mass.iter().chain(inp.damping).any(|v| *v <= 0.0) {
+            return Err(PlannerError::Input {
+                field: "mass/damping",
+                reason: "must be > 0".into(),
+            });
+        }
+        if inp.belief.iter().any(|b| *b < 0.0) || inp.belief.iter().sum::<f64>() <= 0.0 {
+            return Err(PlannerError::Input {
+                field: "belief",
+                reason: "must be >= 0 and not all zero".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// One planner call from the measured state, belief and rendered impedance. Warm-started from the previous
+    /// call's plan shifted by one step. In RTI mode one SQP iteration is made, in converge mode up to
+    /// `max_iterations`. Never returns a plan outside the bounds.
+    pub fn solve(&mut self, inp: &PlannerInput) -> Result<&Plan, PlannerError> {
+        self.check_input(inp)?;
+        let t0 = Instant::now();
+        let n = self.n;
+        self.x0 = StochasticState::deterministic(n, inp.pose, inp.velocity);
+        let bs: f64 = inp.belief.iter().sum();
+        for (b, v) in self.belief.iter_mut().zip(inp.belief) {
+            *b = v / bs;
+        }
+        self.m0[..n].copy_from_slice(inp.mass);
+        self.d0[..n].copy_from_slice(inp.damping);
+        self.warm_start();
+        let mut status = SolveStatus::IterationLimit;
+        let mut sqp_it = 0;
+        let mut qp_it = 0;
+        let mut kkt = f64::INFINITY;
+        let max_it = match self.s.solver.mode {
+            SolveMode::RealTimeIteration => 1,
+            SolveMode::Converge => self.s.solver.max_iterations,
+        };
+        let tol = self.s.solver.tolerance;
+        let mut failed = false;
+        for it in 0..max_it {
+            self.linearise();
+            self.build_qp();
+            match self.s.solver.qp_backend {
+                QpBackend::Dense => self.ipm.solve(&self.qp, &mut self.sol),
+                QpBackend::Clarabel => solve_clarabel(
+                    &self.qp,
+                    &mut self.sol,
+                    1e-9,
+                    self.s.solver.qp_max_iterations as u32,
+                ),
+            }
+            qp_it += self.sol.iterations;
+            sqp_it = it + 1;
+            if self.sol.status == QpStatus::Failed || self.sol.x[..self.nz].iter().any(|v| !v.is_finite()) {
+                failed = true;
+                break;
+            }
+            kkt = self.kkt_residual();
+            let step_max = self.sol.x[..self.nz].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let converged = kkt <= tol && step_max <= 1e3 * tol.sqrt();
+            if converged {
+                status = SolveStatus::Converged;
+                // Take the (tiny) step anyway so the plan is the QP's.
+            }
+            match self.s.solver.mode {
+                SolveMode::RealTimeIteration => self.full_step(),
+                SolveMode::Converge => self.line_search_step(),
+            }
+            if converged {
+                break;
+            }
+        }
+        if failed {
+            self.fallback();
+            status = SolveStatus::Failed;
+        }
+        let eval = self.evaluate_current();
+        if status != SolveStatus::Failed && eval.max_violation > 1e-6 {
+            status = SolveStatus::Softened;
+        }
+        self.write_plan(eval, status, sqp_it, qp_it, kkt, t0.elapsed().as_secs_f64());
+        self.z_prev.copy_from_slice(&self.z);
+        self.have_prev = true;
+        Ok(&self.plan)
+    }
+
+    // ----- decision vector helpers -----
+
+    fn mass_col(&self, seg: usize, i: usize) -> usize {
+        self.nfr + seg * self.n + i
+    }
+
+    fn damping_col(&self, seg: usize, i: usize) -> usize {
+        self.nfr + self.segs * self.n + seg * self.n + i
+    }
+
+    /// Mass and damping in effect during step `k` for decision vector `z`.
+    fn impedance_at(&self, z: &[f64], k: usize) -> Admittance {
+        let mut a = Admittance::uniform(self.n, 0.0, 0.0);
+        for i in 0..self.n {
+            let (mut m, mut d) = (self.m0[i], self.d0[i]);
+            let last = seg_of(self.s.impedance_schedule, k);
+            for sgm in 0..=last {
+                m += z[self.mass_col(sgm, i)];
+                d += z[self.damping_col(sgm, i)];
+            }
+            a.mass[i] = m.max(1e-3);
+            a.damping[i] = d.max(1e-3);
+        }
+        a
+    }
+
+    /// Bounds of the held impedance change given the current impedance: range and rate, moving towards the
+    /// range at the full rate when the current value is outside it.
+    fn held_change_bounds(current: f64, lo: f64, hi: f64, rate: f64) -> (f64, f64) {
+        let a = (-rate).max(lo - current);
+        let b = rate.min(hi - current);
+        if a <= b {
+            (a, b)
+        } else if current < lo {
+            (rate, rate)
+        } else {
+            (-rate, -rate)
+        }
+    }
+
+    /// Physical bounds of each decision variable (the box of the QP before shifting by `z`).
+    fn var_bounds(&self, j: usize) -> (f64, f64) {
+        let b = &self.s.bounds;
+        let n = self.n;
+        if j < self.nfr {
+            let f = b.force_reference[j % n];
+            return (-f, f);
+        }
+        let is_mass = j < self.nfr + self.segs * n;
+        let i = (j - self.nfr) % n;
+        let (lo, hi, rate, cur) = if is_mass {
+            (b.mass_min, b.mass_max, b.mass_rate, self.m0[i])
+        } else {
+            (b.damping_min, b.damping_max, b.damping_rate, self.d0[i])
+        };
+        match self.s.impedance_schedule {
+            ImpedanceSchedule::Held => Self::held_change_bounds(cur, lo, hi, rate),
+            ImpedanceSchedule::PerStep => (-rate, rate),
+        }
+    }
+
+    fn clamp_decision(&self, z: &mut [f64]) {
+        for j in 0..self.nz {
+            let (lo, hi) = self.var_bounds(j);
+            z[j] = z[j].clamp(lo, hi);
+        }
+        if self.s.impedance_schedule == ImpedanceSchedule::PerStep {
+            // Keep the cumulative impedance inside the range, step by step (towards it at the rate limit when
+            // the rendered impedance is outside).
+            let b = &self.s.bounds;
+            for i in 0..self.n {
+                let (mut m, mut d) = (self.m0[i], self.d0[i]);
+                for k in 0..self.h {
+                    let (cm, cd) = (self.mass_col(k, i), self.damping_col(k, i));
+                    z[cm] = range_step(m, z[cm], b.mass_min, b.mass_max, b.mass_rate);
+                    m += z[cm];
+                    z[cd] = range_step(d, z[cd], b.damping_min, b.damping_max, b.damping_rate);
+                    d += z[cd];
+                }
+            }
+        }
+    }
+
+    // ----- warm start, simulation -----
+
+    fn warm_start(&mut self) {
+        let (n, h) = (self.n, self.h);
+        let mut z = std::mem::take(&mut self.z_trial);
+        z.fill(0.0);
+        if self.have_prev {
+            // Shift the force reference; keep the absolute impedance plan (relative to the new current one).
+            for k in 0..h {
+                let src = (k + 1).min(h - 1);
+                for i in 0..n {
+                    z[k * n + i] = self.z_prev[src * n + i];
+                }
+            }
+            match self.s.impedance_schedule {
+                ImpedanceSchedule::Held => {
+                    // Previous planned absolute impedance minus the now rendered one.
+                    for i in 0..n {
+                        let pm = self.plan.mass[i];
+                        let pd = self.plan.damping[i];
+                        let (cm, cd) = (self.mass_col(0, i), self.damping_col(0, i));
+                        z[cm] = pm - self.m0[i];
+                        z[cd] = pd - self.d0[i];
+                    }
+                }
+                ImpedanceSchedule::PerStep => {
+                    for i in 0..n {
+                        let (mut pm, mut pd) = (self.m0[i], self.d0[i]);
+                        for k in 0..h {
+                            let src = (k + 1).min(h - 1);
+                            let tm = self.plan.mass[src * n + i];
+                            let td = self.plan.damping[src * n + i];
+                            let (cm, cd) = (self.mass_col(k, i), self.damping_col(k, i));
+                            z[cm] = tm - pm;
+                            z[cd] = td - pd;
+                            pm = tm;
+                            pd = td;
+                        }
+                    }
+                }
+            }
+        }
+        self.clamp_decision(&mut z);
+        self.z.copy_from_slice(&z);
+        self.z_trial = z;
+        // States: the shifted previous prediction is a poor guess after a new measurement; simulate instead
+        // (multiple shooting keeps the lifted states for the iterations of this call).
+        let zz = std::mem::take(&mut self.z);
+        let mut st = std::mem::take(&mut self.states);
+        self.simulate(&zz, &mut st);
+        self.z = zz;
+        self.states = st;
+    }
+
+    /// Forward simulation of every mode from the measured state with decision vector `z`.
+    fn simulate(&self, z: &[f64], states: &mut [StochasticState]) {
+        let (n, h) = (self.n, self.h);
+        let mut pred = ForcePrediction::zeros(n, n);
+        for md in 0..self.modes {
+            let mut cur = self.x0;
+            for k in 0..h {
+                self.model.predict(md, &cur.pose[..n], &mut pred);
+                let adm = self.impedance_at(z, k);
+                let mut next = cur;
+                step(&cur, &pred, &adm, &z[k * n..(k + 1) * n], self.disc, &mut next, None);
+                states[md * h + k] = next;
+                cur = next;
+            }
+        }
+    }
+
+    /// The state after `k` steps of mode `md` (k = 0 is the measured state).
+    fn state_ref<'a>(&'a self, states: &'a [StochasticState], md: usize, k: usize) -> &'a StochasticState {
+        if k == 0 { &self.x0 } else { &states[md * self.h + k - 1] }
+    }
+
+    // ----- evaluation -----
+
+    /// Objective and soft-constraint penalty of a trajectory (exact, not Gauss-Newton).
+    fn evaluate(&self, z: &[f64], states: &[StochasticState]) -> Eval {
+        let (n, h) = (self.n, self.h);
+        let w = &self.s.costs;
+        let mut e = Eval::default();
+        let mut pred = ForcePrediction::zeros(n, n);
+        for md in 0..self.modes {
+            let b = self.belief[md];
+            for k in 1..=h {
+                let st = self.state_ref(states, md, k);
+                self.model.predict(md, &st.pose[..n], &mut pred);
+                let adm = self.impedance_at(z, k - 1);
+                let fr = &z[(k - 1) * n..k * n];
+                let mut c = 0.0;
+                for i in 0..n {
+                    c += w.velocity[i] * st.velocity[i].powi(2);
+                    c += w.covariance_position[i] * st.covariance[i].pos + w.covariance_velocity[i] * st.covariance[i].vel;
+                    let f = match w.force_cost {
+                        ForceCost::Mean => pred.mean[i],
+                        ForceCost::MatchForceSetpoint => pred.mean[i] + fr[i],
+                    };
+                    c += w.force_mean[i] * f * f;
+                    c += w.force_variance[i] * pred.variance[i].max(0.0);
+                }
+                if w.joint_torque.enabled {
+                    c += self.torque_cost_value(st, &adm);
+                }
+                e.objective += b * c;
+                if self.s.well_damped.enabled {
+                    let adm_c = self.impedance_at(z, k.min(h - 1));
+                    for i in 0..n {
+                        if self.s.well_damped.axes[i] {
+                            let hv = self.well_damped_value(&pred, &adm_c, i);
+                            let v = (-hv).max(0.0);
+                            e.penalty += self.s.well_damped.penalty * v;
+                            e.max_violation = e.max_violation.max(v);
+                        }
+                    }
+                }
+                if k == h && self.s.chance.enabled {
+                    for i in 0..n {
+                        if self.s.chance.axes[i] {
+                            let v = self.chance_value(&pred, i).max(0.0);
+                            e.penalty += self.s.chance.penalty * v;
+                            e.max_violation = e.max_violation.max(v);
+                        }
+                    }
+                }
+            }
+        }
+        // Input cost.
+        for k in 0..h {
+            for i in 0..n {
+                e.objective += w.force_reference[i] * z[k * n + i].powi(2);
+            }
+        }
+        for sgm in 0..self.segs {
+            for i in 0..n {
+                e.objective += w.mass_change * z[self.mass_col(sgm, i)].powi(2);
+                e.objective += w.damping_change * z[self.damping_col(sgm, i)].powi(2);
+            }
+        }
+        if w.disturbance.enabled {
+            let steps = if self.segs == 1 { 1 } else { h };
+            for k in 0..steps {
+                let adm = self.impedance_at(z, k);
+                for i in 0..n {
+                    if let Ok(c) = h2_free_closed_form(&w.disturbance.model, adm.mass[i], adm.damping[i]) {
+                        e.objective += w.disturbance.weight[i] * c.value / steps as f64;
+                    }
+                }
+            }
+        }
+        // Range rows of the per-step schedule are hard in the QP; count any violation too.
+        e
+    }
+
+    fn evaluate_current(&self) -> Eval {
+        self.evaluate(&self.z, &self.states)
+    }
+
+    fn chance_value(&self, p: &ForcePrediction, i: usize) -> f64 {
+        p.mean[i] + self.kappa * p.variance[i].max(0.0).sqrt() - self.s.chance.bound[i]
+    }
+
+    /// `D - 4 zeta^2 M K_e / D` (eq. 20 squared, divided by D); >= 0 when satisfied.
+    fn well_damped_value(&self, p: &ForcePrediction, adm: &Admittance, i: usize) -> f64 {
+        let z2 = 4.0 * self.s.well_damped.zeta.powi(2);
+        let k = contact_stiffness(p, i);
+        adm.damping[i] - z2 * adm.mass[i] * k / adm.damping[i]
+    }
+
+    fn torque_cost_value(&self, st: &StochasticState, adm: &Admittance) -> f64 {
+        let jt = &self.s.costs.joint_torque;
+        let hand = [st.pose[0], st.pose[1], st.pose[2]];
+        let (q, _) = jt.arm.inverse_kinematics_clamped(&hand);
+        let f = [
+            adm.damping[0] * st.velocity[0],
+            adm.damping[1] * st.velocity[1],
+            adm.damping[2] * st.velocity[2],
+        ];
+        let tau = jt.arm.joint_torques(&q, &f);
+        (0..4).map(|k| jt.weights[k] * tau[k] * tau[k]).sum()
+    }
+
+    // ----- linearisation and QP -----
+
+    fn linearise(&mut self) {
+        let (n, h, ns, nz) = (self.n, self.h, self.ns, self.nz);
+        for md in 0..self.modes {
+            for k in 0..=h {
+                let pose = if k == 0 { self.x0.pose } else { self.states[md * h + k - 1].pose };
+                let idx = md * (h + 1) + k;
+                let mut p = self.preds[idx];
+                self.model.predict(md, &pose[..n], &mut p);
+                self.preds[idx] = p;
+            }
+            for k in 0..h {
+                let cur = *self.state_ref(&self.states, md, k);
+                let adm = self.impedance_at(&self.z, k);
+                let mut next = cur;
+                let mut jac = StepJacobian::zeros();
+                step(
+                    &cur,
+                    &self.preds[md * (h + 1) + k],
+                    &adm,
+                    &self.z[k * n..(k + 1) * n],
+                    self.disc,
+                    &mut next,
+                    Some(&mut jac),
+                );
+                self.jacs[md * h + k] = jac;
+                // Defect d_k = F(s_k) - s_{k+1}, stored first in `off` and turned into e_{k+1} below.
+                let target = self.states[md * h + k];
+                let d = flat_diff(&next, &target, n);
+                let o = (md * h + k) * ns;
+                self.off[o..o + ns].copy_from_slice(&d[..ns]);
+            }
+            // Sensitivities G_{k+1} = A_k G_k + B_k, offsets e_{k+1} = A_k e_k + d_k.
+            for k in 0..h {
+                self.fill_a(md, k);
+                let gbase = (md * h + k) * ns * nz;
+                let obase = (md * h + k) * ns;
+                if k == 0 {
+                    self.sens[gbase..gbase + ns * nz].fill(0.0);
+                } else {
+                    let pbase = (md * h + k - 1) * ns * nz;
+                    let pobase = (md * h + k - 1) * ns;
+                    let act = k * n;
+                    for r in 0..ns {
+                        let dst = gbase + r * nz;
+                        self.sens[dst..dst + nz].fill(0.0);
+                        let mut eo = 0.0;
+                        for c in 0..ns {
+                            let a = self.amat[r * ns + c];
+                            if a == 0.0 {
+                                continue;
+                            }
+                            let src = pbase + c * nz;
+                            for col in (0..act).chain(self.nfr..nz) {
+                                self.sens[dst + col] += a * self.sens[src + col];
+                            }
+                            eo += a * self.off[pobase + c];
+                        }
+                        self.off[obase + r] += eo;
+                    }
+                }
+                // + B_k.
+                let jac = self.jacs[md * h + k];
+                let last = seg_of(self.s.impedance_schedule, k);
+                for i in 0..n {
+                    let col = k * n + i;
+                    self.sens[gbase + i * nz + col] += jac.mean_wrt_force_reference[i][0];
+                    self.sens[gbase + (n + i) * nz + col] += jac.mean_wrt_force_reference[i][1];
+                    for sgm in 0..=last {
+                        let cm = self.mass_col(sgm, i);
+                        let cd = self.damping_col(sgm, i);
+                        self.sens[gbase + i * nz + cm] += jac.mean_wrt_mass[i][0];
+                        self.sens[gbase + (n + i) * nz + cm] += jac.mean_wrt_mass[i][1];
+                        self.sens[gbase + i * nz + cd] += jac.mean_wrt_damping[i][0];
+                        self.sens[gbase + (n + i) * nz + cd] += jac.mean_wrt_damping[i][1];
+                        for r in 0..3 {
+                            let row = 2 * n + 3 * i + r;
+                            self.sens[gbase + row * nz + cm] += jac.cov_axis[i].wrt_mass[r];
+                            self.sens[gbase + row * nz + cd] += jac.cov_axis[i].wrt_damping[r];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Dense `A_k = dF/ds` of mode `md`, step `k` into `amat`.
+    fn fill_a(&mut self, md: usize, k: usize) {
+        let (n, ns) = (self.n, self.ns);
+        let jac = &self.jacs[md * self.h + k];
+        self.amat.fill(0.0);
+        for r in 0..2 * n {
+            for c in 0..2 * n {
+                self.amat[r * ns + c] = jac.mean_wrt_mean[r][c];
+            }
+        }
+        for i in 0..n {
+            for r in 0..3 {
+                let row = 2 * n + 3 * i + r;
+                for j in 0..n {
+                    self.amat[row * ns + j] = jac.cov_wrt_pose[i][r][j];
+                }
+                for c in 0..3 {
+                    self.amat[row * ns + 2 * n + 3 * i + c] = jac.cov_axis[i].wrt_cov[r][c];
+                }
+            }
+        }
+    }
+
+    /// Row `r` of `G_k` (k >= 1) for mode `md`.
+    fn g_row(&self, md: usize, k: usize, r: usize) -> &[f64] {
+        let base = ((md * self.h + k - 1) * self.ns + r) * self.nz;
+        &self.sens[base..base + self.nz]
+    }
+
+    fn e_val(&self, md: usize, k: usize, r: usize) -> f64 {
+        self.off[(md * self.h + k - 1) * self.ns + r]
+    }
+
+    /// Adds `coef * (impedance column of step k, axis i)` to `row` (mass or damping).
+    fn scatter_impedance(&self, row: &mut [f64], k: usize, i: usize, d_mass: f64, d_damping: f64) {
+        let last = seg_of(self.s.impedance_schedule, k);
+        for sgm in 0..=last {
+            row[self.mass_col(sgm, i)] += d_mass;
+            row[self.damping_col(sgm, i)] += d_damping;
+        }
+    }
+
+    /// Adds a Gauss-Newton residual `weight * (r + J dz)^2` to the QP (physical units; scaled later).
+    fn add_residual(qp: &mut DenseQp, row: &[f64], r: f64, weight: f64, act: usize, nfr: usize, nz: usize) {
+        let ld = qp.ld;
+        let w2 = 2.0 * weight;
+        for a in (0..act).chain(nfr..nz) {
+            let ja = row[a];
+            if ja == 0.0 {
+                continue;
+            }
+            qp.q[a] += w2 * r * ja;
+            let wj = w2 * ja;
+            let prow = &mut qp.p[a * ld..a * ld + nz];
+            for b in (0..act).chain(nfr..nz) {
+                if b > a {
+                    break;
+                }
+                prow[b] += wj * row[b];
+            }
+        }
+    }
+
+    fn build_qp(&mut self) {
+        let (n, h, nz, nfr) = (self.n, self.h, self.nz, self.nfr);
+        let m = self.n_chance + self.n_wd + self.n_range;
+        let mut qp = std::mem::take(&mut self.qp);
+        let mut row = std::mem::take(&mut self.row);
+        qp.reset(nz, m);
+        let w = &self.s.costs;
+        for md in 0..self.modes {
+            let bw = self.belief[md];
+            if bw <= 0.0 {
+                continue;
+            }
+            for k in 1..=h {
+                let p = self.preds[md * (h + 1) + k];
+                let st = self.states[md * h + k - 1];
+                let adm = self.impedance_at(&self.z, k - 1);
+                let act = k * n;
+                // Linear covariance terms: gradient only.
+                for i in 0..n {
+                    for (r, q) in [(0, w.covariance_position[i]), (2, w.covariance_velocity[i])] {
+                        if q == 0.0 {
+                            continue;
+                        }
+                        let g = self.g_row(md, k, 2 * n + 3 * i + r);
+                        for col in (0..act).chain(nfr..nz) {
+                            qp.q[col] += bw * q * g[col];
+                        }
+                    }
+                }
+                // Velocity.
+                for i in 0..n {
+                    if w.velocity[i] == 0.0 {
+                        continue;
+                    }
+                    row[..nz].copy_from_slice(self.g_row(md, k, n + i));
+                    let r = st.velocity[i] + self.e_val(md, k, n + i);
+                    Self::add_residual(&mut qp, &row, r, bw * w.velocity[i], act, nfr, nz);
+                }
+                // GP mean force (or match the force setpoint).
+                for i in 0..n {
+                    if w.force_mean[i] == 0.0 {
+                        continue;
+                    }
+                    row[..nz].fill(0.0);
+                    let mut r = p.mean[i];
+                    for j in 0..n {
+                        let gj = p.mean_grad[i][j];
+                        if gj != 0.0 {
+                            axpy(&mut row[..nz], gj, self.g_row(md, k, j));
+                            r += gj * self.e_val(md, k, j);
+                        }
+                    }
+                    if w.force_cost == ForceCost::MatchForceSetpoint {
+                        row[(k - 1) * n + i] += 1.0;
+                        r += self.z[(k - 1) * n + i];
+                    }
+                    Self::add_residual(&mut qp, &row, r, bw * w.force_mean[i], act, nfr, nz);
+                }
+                // GP variance as the square of the standard deviation.
+                for i in 0..n {
+                    if w.force_variance[i] == 0.0 {
+                        continue;
+                    }
+                    let var = p.variance[i].max(1e-12);
+                    let sd = var.sqrt();
+                    row[..nz].fill(0.0);
+                    let mut r = sd;
+                    for j in 0..n {
+                        let gj = p.variance_grad[i][j] / (2.0 * sd);
+                        if gj != 0.0 {
+                            axpy(&mut row[..nz], gj, self.g_row(md, k, j));
+                            r += gj * self.e_val(md, k, j);
+                        }
+                    }
+                    Self::add_residual(&mut qp, &row, r, bw * w.force_variance[i], act, nfr, nz);
+                }
+                // Human joint torque, eq. 15 with f_H = D v.
+                if w.joint_torque.enabled {
+                    let jt = &w.joint_torque;
+                    let hand = [st.pose[0], st.pose[1], st.pose[2]];
+                    let (q, _) = jt.arm.inverse_kinematics_clamped(&hand);
+                    let f = [
+                        adm.damping[0] * st.velocity[0],
+                        adm.damping[1] * st.velocity[1],
+                        adm.damping[2] * st.velocity[2],
+                    ];
+                    let tj = jt.arm.torque_jacobians(&q, &f);
+                    for t in 0..4 {
+                        if jt.weights[t] == 0.0 {
+                            continue;
+                        }
+                        row[..nz].fill(0.0);
+                        let mut r = tj.torque[t];
+                        for j in 0..3 {
+                            let gx = tj.wrt_position[t][j];
+                            axpy(&mut row[..nz], gx, self.g_row(md, k, j));
+                            r += gx * self.e_val(md, k, j);
+                            let gv = tj.wrt_force[t][j] * adm.damping[j];
+                            axpy(&mut row[..nz], gv, self.g_row(md, k, n + j));
+                            r += gv * self.e_val(md, k, n + j);
+                            let gd = tj.wrt_force[t][j] * st.velocity[j];
+                            self.scatter_impedance(&mut row, k - 1, j, 0.0, gd);
+                        }
+                        Self::add_residual(&mut qp, &row, r, bw * jt.weights[t], act, nfr, nz);
+                    }
+                }
+            }
+        }
+        // Input cost (exact quadratics).
+        let ld = qp.ld;
+        for k in 0..h {
+            for i in 0..n {
+                let j = k * n + i;
+                qp.p[j * ld + j] += 2.0 * w.force_reference[i];
+                qp.q[j] += 2.0 * w.force_reference[i] * self.z[j];
+            }
+        }
+        for sgm in 0..self.segs {
+            for i in 0..n {
+                for (j, q) in [(self.mass_col(sgm, i), w.mass_change), (self.damping_col(sgm, i), w.damping_change)] {
+                    qp.p[j * ld + j] += 2.0 * q;
+                    qp.q[j] += 2.0 * q * self.z[j];
+                }
+            }
+        }
+        // Disturbance cost: exact (convex) Hessian of the closed form over (M, D).
+        if w.disturbance.enabled {
+            let steps = if self.segs == 1 { 1 } else { h };
+            for k in 0..steps {
+                let adm = self.impedance_at(&self.z, k);
+                for i in 0..n {
+                    let Ok(c) = h2_free_closed_form(&w.disturbance.model, adm.mass[i], adm.damping[i]) else {
+                        continue;
+                    };
+                    let wt = w.disturbance.weight[i] / steps as f64;
+                    let last = seg_of(self.s.impedance_schedule, k);
+                    for s1 in 0..=last {
+                        let c1 = [self.mass_col(s1, i), self.damping_col(s1, i)];
+                        qp.q[c1[0]] += wt * c.gradient[0];
+                        qp.q[c1[1]] += wt * c.gradient[1];
+                        for s2 in 0..=last {
+                            let c2 = [self.mass_col(s2, i), self.damping_col(s2, i)];
+                            for a in 0..2 {
+                                for b in 0..2 {
+                                    if c2[b] <= c1[a] {
+                                        qp.p[c1[a] * ld + c2[b]] += wt * c.hessian[a][b];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // Constraint rows.
+        let mut rix = 0;
+        if self.s.chance.enabled {
+            for md in 0..self.modes {
+                let p = self.preds[md * (h + 1) + h];
+                for i in 0..n {
+                    if !self.s.chance.axes[i] {
+                        continue;
+                    }
+                    let c = self.chance_value(&p, i);
+                    let sd = p.variance[i].max(1e-12).sqrt();
+                    let arow = &mut qp.a[rix * ld..rix * ld + nz];
+                    arow.fill(0.0);
+                    let mut rhs = -c;
+                    for j in 0..n {
+                        let gj = p.mean_grad[i][j] + self.kappa * p.variance_grad[i][j] / (2.0 * sd);
+                        if gj != 0.0 {
+                            axpy(arow, gj, self.g_row(md, h, j));
+                            rhs -= gj * self.e_val(md, h, j);
+                        }
+                    }
+                    qp.b[rix] = rhs;
+                    qp.penalty[rix] = self.s.chance.penalty;
+                    rix += 1;
+                }
+            }
+        }
+        if self.s.well_damped.enabled {
+            let z2 = 4.0 * self.s.well_damped.zeta.powi(2);
+            let mut gk = [0.0; MAX_DIM];
+            for md in 0..self.modes {
+                for k in 1..=h {
+                    let p = self.preds[md * (h + 1) + k];
+                    let kc = k.min(h - 1);
+                    let adm = self.impedance_at(&self.z, kc);
+                    for i in 0..n {
+                        if !self.s.well_damped.axes[i] {
+                            continue;
+                        }
+                        let hv = self.well_damped_value(&p, &adm, i);
+                        let (mm, dd) = (adm.mass[i], adm.damping[i]);
+                        let ke = contact_stiffness(&p, i);
+                        contact_stiffness_gradient(&p, i, &mut gk[..n]);
+                        let dh_dd = 1.0 + z2 * mm * ke / (dd * dd);
+                        let dh_dm = -z2 * ke / dd;
+                        row[..nz].fill(0.0);
+                        // -h linearised <= sigma.
+                        let mut rhs = hv;
+                        for j in 0..n {
+                            let gj = -z2 * mm / dd * gk[j];
+                            if gj != 0.0 {
+                                axpy(&mut row[..nz], -gj, self.g_row(md, k, j));
+                                rhs += gj * self.e_val(md, k, j);
+                            }
+                        }
+                        self.scatter_impedance(&mut row, kc, i, -dh_dm, -dh_dd);
+                        qp.a[rix * ld..rix * ld + nz].copy_from_slice(&row[..nz]);
+                        qp.b[rix] = rhs;
+                        qp.penalty[rix] = self.s.well_damped.penalty;
+                        rix += 1;
+                    }
+                }
+            }
+        }
+        if self.n_range > 0 {
+            let b = &self.s.bounds;
+            for k in 0..h {
+                let adm = self.impedance_at(&self.z, k);
+                for i in 0..n {
+                    for (is_mass, lo, hi, cur) in [
+                        (true, b.mass_min, b.mass_max, adm.mass[i]),
+                        (false, b.damping_min, b.damping_max, adm.damping[i]),
+                    ] {
+                        for upper in [true, false] {
+                            let arow = &mut qp.a[rix * ld..rix * ld + nz];
+                            arow.fill(0.0);
+                            let sign = if upper { 1.0 } else { -1.0 };
+                            for sgm in 0..=k {
+                                let col = if is_mass { self.mass_col(sgm, i) } else { self.damping_col(sgm, i) };
+                                arow[col] = sign;
+                            }
+                            qp.b[rix] = if upper { hi - cur } else { cur - lo };
+                            // Soft with a large penalty: a current impedance outside the range can only
+                            // return at the rate limit.
+                            qp.penalty[rix] = 1e4;
+                            rix += 1;
+                        }
+                    }
+                }
+            }
+        }
+        debug_assert_eq!(rix, m);
+        // Symmetrise, scale, bounds, regularise.
+        for a in 0..nz {
+            for b in 0..a {
+                qp.p[b * ld + a] = qp.p[a * ld + b];
+            }
+        }
+        let reg = self.s.solver.regularisation;
+        for a in 0..nz {
+            let sa = self.scale[a];
+            for b in 0..nz {
+                qp.p[a * ld + b] *= sa * self.scale[b];
+            }
+            qp.p[a * ld + a] += reg;
+            qp.q[a] *= sa;
+            let (lo, hi) = self.var_bounds(a);
+            let (mut l, mut u) = ((lo - self.z[a]) / sa, (hi - self.z[a]) / sa);
+            if l > 0.0 {
+                l = 0.0;
+            }
+            if u < 0.0 {
+                u = 0.0;
+            }
+            if u - l < 1e-9 {
+                l -= 0.5e-9;
+                u += 0.5e-9;
+            }
+            qp.lb[a] = l;
+            qp.ub[a] = u;
+        }
+        for r in 0..m {
+            for a in 0..nz {
+                qp.a[r * ld + a] *= self.scale[a];
+            }
+        }
+        self.row = row;
+        self.qp = qp;
+    }
+
+    /// KKT residual of the NLP at the current point, from the QP solution: stationarity `||P dz||_inf`
+    /// (= the Lagrangian gradient with the QP multipliers), complementarity of the rows at `dz = 0`.
+    fn kkt_residual(&self) -> f64 {
+        let (nz, ld) = (self.nz, self.qp.ld);
+        let x = &self.sol.x;
+        let mut r = 0.0f64;
+        for a in 0..nz {
+            let mut s = 0.0;
+            for b in 0..nz {
+                s += self.qp.p[a * ld + b] * x[b];
+            }
+            r = r.max(s.abs());
+            // Bound complementarity at dz = 0.
+            r = r.max((self.sol.z_lower[a] * self.qp.lb[a]).abs());
+            r = r.max((self.sol.z_upper[a] * self.qp.ub[a]).abs());
+        }
+        for j in 0..self.qp.m {
+            // At dz = 0 row j has slack b_j: complementarity lambda_j b_j when satisfied; when violated the
+            // exact penalty's multiplier must be at its cap rho_j.
+            let (b, lam, rho) = (self.qp.b[j], self.sol.lambda[j], self.qp.penalty[j]);
+            r = r.max(lam * b.max(0.0)).max((rho - lam).abs() * (-b).max(0.0));
+        }
+        r
+    }
+
+    fn apply_step(&mut self, alpha: f64, linear_states: bool) {
+        let (h, ns, nz) = (self.h, self.ns, self.nz);
+        for j in 0..nz {
+            self.z_trial[j] = self.z[j] + alpha * self.scale[j] * self.sol.x[j];
+        }
+        let mut zt = std::mem::take(&mut self.z_trial);
+        self.clamp_decision(&mut zt);
+        self.z_trial = zt;
+        if linear_states {
+            let n = self.n;
+            for md in 0..self.modes {
+                for k in 1..=h {
+                    let mut d = [0.0; 5 * MAX_DIM];
+                    for (r, dr) in d.iter_mut().enumerate().take(ns) {
+                        let g = self.g_row(md, k, r);
+                        let mut v = self.e_val(md, k, r);
+                        for c in 0..nz {
+                            v += g[c] * self.scale[c] * self.sol.x[c];
+                        }
+                        *dr = alpha * v;
+                    }
+                    let st = &mut self.states_trial[md * h + k - 1];
+                    *st = self.states[md * h + k - 1];
+                    add_flat(st, &d, n);
+                }
+            }
+        } else {
+            let zt = std::mem::take(&mut self.z_trial);
+            let mut st = std::mem::take(&mut self.states_trial);
+            self.simulate(&zt, &mut st);
+            self.z_trial = zt;
+            self.states_trial = st;
+        }
+    }
+
+    fn accept_trial(&mut self) {
+        std::mem::swap(&mut self.z, &mut self.z_trial);
+        std::mem::swap(&mut self.states, &mut self.states_trial);
+    }
+
+    fn full_step(&mut self) {
+        self.apply_step(1.0, true);
+        self.accept_trial();
+    }
+
+    fn line_search_step(&mut self) {
+        let mut cur = std::mem::take(&mut self.states_trial);
+        self.simulate(&self.z, &mut cur);
+        let e0 = self.evaluate(&self.z, &cur);
+        self.states_trial = cur;
+        let phi0 = e0.objective + e0.penalty;
+        let mut alpha = 1.0;
+        for _ in 0..10 {
+            self.apply_step(alpha, false);
+            let e = self.evaluate(&self.z_trial, &self.states_trial);
+            if e.objective + e.penalty <= phi0 + 1e-12 * phi0.abs().max(1.0) {
+                self.accept_trial();
+                return;
+            }
+            alpha *= 0.5;
+        }
+        // No decrease along the QP direction: keep the point but on the simulated trajectory.
+        let mut st = std::mem::take(&mut self.states_trial);
+        self.simulate(&self.z, &mut st);
+        self.states.copy_from_slice(&st);
+        self.states_trial = st;
+    }
+
+    fn fallback(&mut self) {
+        let (n, h) = (self.n, self.h);
+        self.z.fill(0.0);
+        if self.have_prev {
+            for k in 0..h {
+                let src = (k + 1).min(h - 1);
+                for i in 0..n {
+                    self.z[k * n + i] = self.z_prev[src * n + i];
+                }
+            }
+        }
+        for j in 0..self.nz {
+            if !self.z[j].is_finite() {
+                self.z[j] = 0.0;
+            }
+        }
+        let mut z = std::mem::take(&mut self.z);
+        self.clamp_decision(&mut z);
+        let mut st = std::mem::take(&mut self.states);
+        self.simulate(&z, &mut st);
+        self.z = z;
+        self.states = st;
+    }
+
+    fn write_plan(&mut self, eval: Eval, status: SolveStatus, sqp: usize, qp: usize, kkt: f64, time: f64) {
+        let (n, h) = (self.n, self.h);
+        for k in 0..h {
+            let adm = self.impedance_at(&self.z, k);
+            for i in 0..n {
+                self.plan.force_reference[k * n + i] = self.z[k * n + i];
+                self.plan.mass[k * n + i] = adm.mass[i];
+                self.plan.damping[k * n + i] = adm.damping[i];
+            }
+        }
+        for md in 0..self.modes {
+            self.plan.predicted[md * (h + 1)] = self.x0;
+            for k in 1..=h {
+                self.plan.predicted[md * (h + 1) + k] = self.states[md * h + k - 1];
+            }
+        }
+        self.plan.status = status;
+        self.plan.sqp_iterations = sqp;
+        self.plan.qp_iterations = qp;
+        self.plan.objective = eval.objective + eval.penalty;
+        self.plan.kkt_residual = kkt;
+        self.plan.max_violation = eval.max_violation;
+        self.plan.solve_time_s = time;
+    }
+
+    /// The objective (with soft-constraint penalties) of decision vector `z` on the simulated trajectory for the
+    /// last call's state, belief and impedance (for tests and diagnostics; allocates).
+    pub fn objective_of(&self, z: &[f64]) -> f64 {
+        let mut st = self.states.clone();
+        self.simulate(z, &mut st);
+        let e = self.evaluate(z, &st);
+        e.objective + e.penalty
+    }
+
+    /// Physical bounds `(lower, upper)` of each decision variable for the last call (the box; the per-step
+    /// schedule adds range rows).
+    pub fn decision_bounds(&self) -> Vec<(f64, f64)> {
+        (0..self.nz).map(|j| self.var_bounds(j)).collect()
+    }
+
+    /// Re-simulates the last plan's decision vector from the last measured state (for tests; allocates).
+    pub fn resimulate(&self) -> Vec<StochasticState> {
+        let mut st = self.states.clone();
+        self.simulate(&self.z, &mut st);
+        st
+    }
+
+    /// The stiffness-free velocity gain `b` of eq. 5 for the given impedance (diagnostics).
+    pub fn force_gain(&self, mass: f64, damping: f64) -> f64 {
+        axis_coefficients(mass, damping, self.s.dt, self.s.integrator).b
+    }
+
+    /// The chance margin factor `kappa` in use.
+    pub fn chance_kappa(&self) -> f64 {
+        self.kappa
+    }
+
+    /// The quantile setting in use.
+    pub fn chance_quantile(&self) -> ChanceQuantile {
+        self.s.chance.quantile
+    }
+}
+
+/// The change from `cur` nearest to `delta` that keeps `cur + change` in `[lo, hi]` within `+-rate`.
+fn range_step(cur: f64, delta: f64, lo: f64, hi: f64, rate: f64) -> f64 {
+    let target = if cur < lo {
+        cur + rate
+    } else if cur > hi {
+        cur - rate
+    } else {
+        (cur + delta).clamp(lo, hi)
+    };
+    (target - cur).clamp(-rate, rate)
+}
+
+fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
+    }
+}
+
+/// `a - b` as a flat state vector `[x, v, (pos, cross, vel) per axis]`.
+fn flat_diff(a: &StochasticState, b: &StochasticState, n: usize) -> [f64; 5 * MAX_DIM] {
+    let mut d = [0.0; 5 * MAX_DIM];
+    for i in 0..n {
+        d[i] = a.pose[i] - b.pose[i];
+        d[n + i] = a.velocity[i] - b.velocity[i];
+        d[2 * n + 3 * i] = a.covariance[i].pos - b.covariance[i].pos;
+        d[2 * n + 3 * i + 1] = a.covariance[i].cross - b.covariance[i].cross;
+        d[2 * n + 3 * i + 2] = a.covariance[i].vel - b.covariance[i].vel;
+    }
+    d
+}
+
+fn add_flat(s: &mut StochasticState, d: &[f64], n: usize) {
+    for i in 0..n {
+        s.pose[i] += d[i];
+        s.velocity[i] += d[n + i];
+        s.covariance[i].pos += d[2 * n + 3 * i];
+        s.covariance[i].cross += d[2 * n + 3 * i + 1];
+        s.covariance[i].vel += d[2 * n + 3 * i + 2];
+    }
+}
+

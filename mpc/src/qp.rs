@@ -1,0 +1,618 @@
+//! The condensed QP of one SQP iteration and its two solvers.
+//!
+//! ```text
+//! min_x,sigma  1/2 x^T P x + q^T x + sum_j rho_j sigma_j
+//! s.t.         lb <= x <= ub
+//!              a_j^T x - sigma_j <= b_j,  sigma_j >= 0   (soft rows, rho_j > 0: exact L1 penalty)
+//!              a_j^T x <= b_j                            (hard rows, rho_j = 0)
+//! ```
+//!
+//! [`DenseIpm`] is a Mehrotra predictor-corrector interior point that keeps the box as a diagonal and eliminates
+//! the soft rows' slacks, so each iteration factors one `n x n` matrix `P + D + A^T W A` (n = number of condensed
+//! inputs: 21 at horizon 5, 66 at horizon 20); all its storage is allocated once. [`solve_clarabel`] hands the
+//! same QP to Clarabel (a checked reference path; it allocates per solve).
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+
+/// A dense QP of the form in the module docs. Matrices are row-major; `p` is the full symmetric matrix.
+#[derive(Debug, Clone)]
+pub struct DenseQp {
+    /// Number of primal variables in use.
+    pub n: usize,
+    /// Number of general rows in use.
+    pub m: usize,
+    /// Leading dimension (capacity) of `p` and `a` rows.
+    pub ld: usize,
+    /// Hessian `P` (`n x n` within `ld x ld`).
+    pub p: Vec<f64>,
+    /// Linear term.
+    pub q: Vec<f64>,
+    /// Lower bounds.
+    pub lb: Vec<f64>,
+    /// Upper bounds.
+    pub ub: Vec<f64>,
+    /// Rows `a_j` (`m x n` within `m_cap x ld`).
+    pub a: Vec<f64>,
+    /// Right-hand sides.
+    pub b: Vec<f64>,
+    /// L1 penalty per row (> 0 soft, 0 hard).
+    pub penalty: Vec<f64>,
+}
+
+impl Default for DenseQp {
+    fn default() -> Self {
+        Self {
+            n: 0,
+            m: 0,
+            ld: 0,
+            p: Vec::new(),
+            q: Vec::new(),
+            lb: Vec::new(),
+            ub: Vec::new(),
+            a: Vec::new(),
+            b: Vec::new(),
+            penalty: Vec::new(),
+        }
+    }
+}
+
+impl DenseQp {
+    /// Storage for up to `n_cap` variables and `m_cap` rows.
+    pub fn with_capacity(n_cap: usize, m_cap: usize) -> Self {
+        Self {
+            n: 0,
+            m: 0,
+            ld: n_cap,
+            p: vec![0.0; n_cap * n_cap],
+            q: vec![0.0; n_cap],
+            lb: vec![0.0; n_cap],
+            ub: vec![0.0; n_cap],
+            a: vec![0.0; m_cap.max(1) * n_cap],
+            b: vec![0.0; m_cap.max(1)],
+            penalty: vec![0.0; m_cap.max(1)],
+        }
+    }
+
+    /// Clears `P`, `q` and the rows for a problem of size `n`, `m`.
+    pub fn reset(&mut self, n: usize, m: usize) {
+        self.n = n;
+        self.m = m;
+        let ld = self.ld;
+        for i in 0..n {
+            self.p[i * ld..i * ld + n].fill(0.0);
+        }
+        self.q[..n].fill(0.0);
+        for j in 0..m {
+            self.a[j * ld..j * ld + n].fill(0.0);
+            self.b[j] = 0.0;
+            self.penalty[j] = 0.0;
+        }
+    }
+
+    /// The QP objective at `x`, `sigma`.
+    pub fn objective(&self, x: &[f64], sigma: &[f64]) -> f64 {
+        let (n, ld) = (self.n, self.ld);
+        let mut v = 0.0;
+        for i in 0..n {
+            let mut px = 0.0;
+            for k in 0..n {
+                px += self.p[i * ld + k] * x[k];
+            }
+            v += 0.5 * x[i] * px + self.q[i] * x[i];
+        }
+        for j in 0..self.m {
+            v += self.penalty[j] * sigma[j];
+        }
+        v
+    }
+}
+
+/// Outcome of a QP solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QpStatus {
+    /// Converged to tolerance.
+    Solved,
+    /// Iteration limit; the iterate is interior but not optimal.
+    IterationLimit,
+    /// Numerical failure (non-finite values, factorisation failure).
+    Failed,
+}
+
+/// Primal and dual solution of a [`DenseQp`].
+#[derive(Debug, Clone)]
+pub struct QpSolution {
+    /// Primal `x`.
+    pub x: Vec<f64>,
+    /// Slack of each soft row (0 for hard rows).
+    pub sigma: Vec<f64>,
+    /// Row multipliers.
+    pub lambda: Vec<f64>,
+    /// Lower-bound multipliers.
+    pub z_lower: Vec<f64>,
+    /// Upper-bound multipliers.
+    pub z_upper: Vec<f64>,
+    /// Interior-point iterations.
+    pub iterations: usize,
+    /// Status.
+    pub status: QpStatus,
+}
+
+impl QpSolution {
+    /// Storage for up to `n_cap` variables and `m_cap` rows.
+    pub fn with_capacity(n_cap: usize, m_cap: usize) -> Self {
+        Self {
+            x: vec![0.0; n_cap],
+            sigma: vec![0.0; m_cap.max(1)],
+            lambda: vec![0.0; m_cap.max(1)],
+            z_lower: vec![0.0; n_cap],
+            z_upper: vec![0.0; n_cap],
+            iterations: 0,
+            status: QpStatus::Failed,
+        }
+    }
+}
+
+/// The dense interior-point solver's workspace (allocated once).
+#[derive(Debug, Clone)]
+pub struct DenseIpm {
+    ld: usize,
+    kkt: Vec<f64>,
+    rhs: Vec<f64>,
+    dx: Vec<f64>,
+    dx_aff: Vec<f64>,
+    // Per-row scratch.
+    s: Vec<f64>,
+    ds: Vec<f64>,
+    dl: Vec<f64>,
+    dsig: Vec<f64>,
+    dzs: Vec<f64>,
+    zs: Vec<f64>,
+    omega: Vec<f64>,
+    beta: Vec<f64>,
+    ax: Vec<f64>,
+    // Per-variable scratch.
+    dzl: Vec<f64>,
+    dzu: Vec<f64>,
+    rx: Vec<f64>,
+    // Affine-step copies for the Mehrotra corrector.
+    aff: Vec<f64>,
+    /// Convergence tolerance. Default 1e-9.
+    pub tolerance: f64,
+    /// Iteration limit. Default 60.
+    pub max_iterations: usize,
+}
+
+impl DenseIpm {
+    /// A workspace for up to `n_cap` variables and `m_cap` rows.
+    pub fn new(n_cap: usize, m_cap: usize) -> Self {
+        let m = m_cap.max(1);
+        Self {
+            ld: n_cap,
+            kkt: vec![0.0; n_cap * n_cap],
+            rhs: vec![0.0; n_cap],
+            dx: vec![0.0; n_cap],
+            dx_aff: vec![0.0; n_cap],
+            s: vec![0.0; m],
+            ds: vec![0.0; m],
+            dl: vec![0.0; m],
+            dsig: vec![0.0; m],
+            dzs: vec![0.0; m],
+            zs: vec![0.0; m],
+            omega: vec![0.0; m],
+            beta: vec![0.0; m],
+            ax: vec![0.0; m],
+            dzl: vec![0.0; n_cap],
+            dzu: vec![0.0; n_cap],
+            rx: vec![0.0; n_cap],
+            aff: vec![0.0; 4 * n_cap + 4 * m],
+            tolerance: 1e-9,
+            max_iterations: 60,
+        }
+    }
+
+    /// Solves `qp` into `sol`. Allocation-free.
+    pub fn solve(&mut self, qp: &DenseQp, sol: &mut QpSolution) {
+        let (n, m, ld) = (qp.n, qp.m, qp.ld);
+        debug_assert_eq!(ld, self.ld);
+        let x = &mut sol.x;
+        let zl = &mut sol.z_lower;
+        let zu = &mut sol.z_upper;
+        let lam = &mut sol.lambda;
+        let sig = &mut sol.sigma;
+        // Interior start.
+        for i in 0..n {
+            let (lo, hi) = (qp.lb[i], qp.ub[i]);
+            let w = hi - lo;
+            x[i] = 0.0f64.clamp(lo + 0.1 * w, hi - 0.1 * w);
+            zl[i] = 1.0;
+            zu[i] = 1.0;
+        }
+        for j in 0..m {
+            let mut ax = 0.0;
+            for k in 0..n {
+                ax += qp.a[j * ld + k] * x[k];
+            }
+            let soft = qp.penalty[j] > 0.0;
+            sig[j] = if soft { (ax - qp.b[j]).max(0.0) + 1.0 } else { 0.0 };
+            self.s[j] = (qp.b[j] - ax + sig[j]).max(1.0);
+            if soft {
+                lam[j] = 0.5 * qp.penalty[j];
+                self.zs[j] = 0.5 * qp.penalty[j];
+            } else {
+                lam[j] = 1.0;
+                self.zs[j] = 0.0;
+            }
+        }
+        let count = (2 * n + m + (0..m).filter(|&j| qp.penalty[j] > 0.0).count()) as f64;
+        let qn = qp.q[..n].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let bn = qp.b[..m].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        sol.status = QpStatus::IterationLimit;
+        sol.iterations = 0;
+        for it in 0..self.max_iterations {
+            sol.iterations = it + 1;
+            // Residuals.
+            let mut rx_max = 0.0f64;
+            for i in 0..n {
+                let mut r = qp.q[i] - zl[i] + zu[i];
+                for k in 0..n {
+                    r += qp.p[i * ld + k] * x[k];
+                }
+                for j in 0..m {
+                    r += qp.a[j * ld + i] * lam[j];
+                }
+                self.rx[i] = r;
+                rx_max = rx_max.max(r.abs());
+            }
+            let mut rr_max = 0.0f64;
+            let mut rs_max = 0.0f64;
+            let mut mu = 0.0;
+            for j in 0..m {
+                let mut ax = 0.0;
+                for k in 0..n {
+                    ax += qp.a[j * ld + k] * x[k];
+                }
+                self.ax[j] = ax;
+                let rr = ax - sig[j] + self.s[j] - qp.b[j];
+                rr_max = rr_max.max(rr.abs());
+                mu += self.s[j] * lam[j];
+                if qp.penalty[j] > 0.0 {
+                    rs_max = rs_max.max((qp.penalty[j] - lam[j] - self.zs[j]).abs());
+                    mu += sig[j] * self.zs[j];
+                }
+            }
+            for i in 0..n {
+                mu += (x[i] - qp.lb[i]) * zl[i] + (qp.ub[i] - x[i]) * zu[i];
+            }
+            mu /= count.max(1.0);
+            if !(mu.is_finite() && rx_max.is_finite() && rr_max.is_finite()) {
+                sol.status = QpStatus::Failed;
+                return;
+            }
+            let tol = self.tolerance;
+            if rx_max <= tol * (1.0 + qn) && rr_max <= tol * (1.0 + bn) && rs_max <= tol && mu <= tol {
+                sol.status = QpStatus::Solved;
+                return;
+            }
+            // Normal matrix K = P + D_l + D_u + A^T Omega A.
+            for j in 0..m {
+                let soft = qp.penalty[j] > 0.0;
+                let e = if soft { sig[j] / self.zs[j] } else { 0.0 };
+                self.omega[j] = 1.0 / (e + self.s[j] / lam[j]);
+            }
+            for i in 0..n {
+                let row = &mut self.kkt[i * ld..i * ld + n];
+                row.copy_from_slice(&qp.p[i * ld..i * ld + n]);
+                row[i] += zl[i] / (x[i] - qp.lb[i]) + zu[i] / (qp.ub[i] - x[i]);
+            }
+            for j in 0..m {
+                let w = self.omega[j];
+                let aj = &qp.a[j * ld..j * ld + n];
+                for (i, &ai) in aj.iter().enumerate() {
+                    if ai == 0.0 {
+                        continue;
+                    }
+                    let wai = w * ai;
+                    let row = &mut self.kkt[i * ld..i * ld + n];
+                    for k in 0..=i {
+                        row[k] += wai * aj[k];
+                    }
+                }
+            }
+            for i in 0..n {
+                for k in 0..i {
+                    self.kkt[k * ld + i] = self.kkt[i * ld + k];
+                }
+            }
+            if !cholesky(&mut self.kkt, n, ld) {
+                sol.status = QpStatus::Failed;
+                return;
+            }
+            // Predictor (tau = 0), then corrector with the Mehrotra centring.
+            let mut alpha_aff = 0.0;
+            let mut tau = 0.0;
+            for pass in 0..2 {
+                let corr = pass == 1;
+                // Complementarity residuals r_c = s z (+ ds_aff dz_aff) - tau.
+                let rc = |s: f64, z: f64, dsa: f64, dza: f64| {
+                    if corr { s * z + dsa * dza - tau } else { s * z }
+                };
+                let (off_l, off_u, off_r, off_s) = (0, n, 2 * n, 2 * n + m);
+                // Row quantities beta_j.
+                for j in 0..m {
+                    let soft = qp.penalty[j] > 0.0;
+                    let rr = self.ax[j] - sig[j] + self.s[j] - qp.b[j];
+                    let rcr = rc(self.s[j], lam[j], self.aff_get(off_r + j, 0), self.aff_get(off_r + j, 1));
+                    let mut beta = rr - rcr / lam[j];
+                    if soft {
+                        let rsig = qp.penalty[j] - lam[j] - self.zs[j];
+                        let rcs = rc(sig[j], self.zs[j], self.aff_get(off_s + j, 0), self.aff_get(off_s + j, 1));
+                        let e = sig[j] / self.zs[j];
+                        let psi = -rsig - rcs / sig[j];
+                        beta -= e * psi;
+                        self.dzs[j] = psi; // stash psi
+                    }
+                    self.beta[j] = beta;
+                }
+                for i in 0..n {
+                    let sl = x[i] - qp.lb[i];
+                    let su = qp.ub[i] - x[i];
+                    let rcl = rc(sl, zl[i], self.aff_get(off_l + i, 0), self.aff_get(off_l + i, 1));
+                    let rcu = rc(su, zu[i], self.aff_get(off_u + i, 0), self.aff_get(off_u + i, 1));
+                    let mut r = -self.rx[i] - rcl / sl + rcu / su;
+                    for j in 0..m {
+                        r -= qp.a[j * ld + i] * self.omega[j] * self.beta[j];
+                    }
+                    self.rhs[i] = r;
+                }
+                chol_solve(&self.kkt, n, ld, &mut self.rhs);
+                self.dx[..n].copy_from_slice(&self.rhs[..n]);
+                // Recover the other directions.
+                for j in 0..m {
+                    let soft = qp.penalty[j] > 0.0;
+                    let mut adx = 0.0;
+                    for k in 0..n {
+                        adx += qp.a[j * ld + k] * self.dx[k];
+                    }
+                    let dl = self.omega[j] * (adx + self.beta[j]);
+                    self.dl[j] = dl;
+                    let rcr = rc(self.s[j], lam[j], self.aff_get(off_r + j, 0), self.aff_get(off_r + j, 1));
+                    self.ds[j] = (-rcr - self.s[j] * dl) / lam[j];
+                    if soft {
+                        let e = sig[j] / self.zs[j];
+                        let dsig = e * (dl + self.dzs[j]);
+                        self.dsig[j] = dsig;
+                        let rcs = rc(sig[j], self.zs[j], self.aff_get(off_s + j, 0), self.aff_get(off_s + j, 1));
+                        self.dzs[j] = (-rcs - self.zs[j] * dsig) / sig[j];
+                    } else {
+                        self.dsig[j] = 0.0;
+                        self.dzs[j] = 0.0;
+                    }
+                }
+                for i in 0..n {
+                    let sl = x[i] - qp.lb[i];
+                    let su = qp.ub[i] - x[i];
+                    let rcl = rc(sl, zl[i], self.aff_get(off_l + i, 0), self.aff_get(off_l + i, 1));
+                    let rcu = rc(su, zu[i], self.aff_get(off_u + i, 0), self.aff_get(off_u + i, 1));
+                    self.dzl[i] = (-rcl - zl[i] * self.dx[i]) / sl;
+                    self.dzu[i] = (-rcu + zu[i] * self.dx[i]) / su;
+                }
+                // Largest step keeping every slack and dual positive.
+                let mut amax = 1.0f64;
+                let mut ratio = |v: f64, dv: f64| {
+                    if dv < 0.0 {
+                        amax = amax.min(-v / dv);
+                    }
+                };
+                for i in 0..n {
+                    ratio(x[i] - qp.lb[i], self.dx[i]);
+                    ratio(qp.ub[i] - x[i], -self.dx[i]);
+                    ratio(zl[i], self.dzl[i]);
+                    ratio(zu[i], self.dzu[i]);
+                }
+                for j in 0..m {
+                    ratio(self.s[j], self.ds[j]);
+                    ratio(lam[j], self.dl[j]);
+                    if qp.penalty[j] > 0.0 {
+                        ratio(sig[j], self.dsig[j]);
+                        ratio(self.zs[j], self.dzs[j]);
+                    }
+                }
+                if pass == 0 {
+                    alpha_aff = amax;
+                    // mu after the affine step, and store the affine products for the corrector.
+                    let mut mu_aff = 0.0;
+                    for i in 0..n {
+                        let sl = x[i] - qp.lb[i] + alpha_aff * self.dx[i];
+                        let su = qp.ub[i] - x[i] - alpha_aff * self.dx[i];
+                        mu_aff += sl * (zl[i] + alpha_aff * self.dzl[i]) + su * (zu[i] + alpha_aff * self.dzu[i]);
+                        self.aff_set(off_l + i, self.dx[i], self.dzl[i]);
+                        self.aff_set(off_u + i, -self.dx[i], self.dzu[i]);
+                    }
+                    for j in 0..m {
+                        mu_aff += (self.s[j] + alpha_aff * self.ds[j]) * (lam[j] + alpha_aff * self.dl[j]);
+                        self.aff_set(off_r + j, self.ds[j], self.dl[j]);
+                        if qp.penalty[j] > 0.0 {
+                            mu_aff +=
+                                (sig[j] + alpha_aff * self.dsig[j]) * (self.zs[j] + alpha_aff * self.dzs[j]);
+                            self.aff_set(off_s + j, self.dsig[j], self.dzs[j]);
+                        } else {
+                            self.aff_set(off_s + j, 0.0, 0.0);
+                        }
+                    }
+                    mu_aff /= count.max(1.0);
+                    let centring = (mu_aff / mu).powi(3).min(1.0);
+                    tau = centring * mu;
+                    self.dx_aff[..n].copy_from_slice(&self.dx[..n]);
+                } else {
+                    let alpha = (0.99 * amax).min(1.0);
+                    for i in 0..n {
+                        x[i] += alpha * self.dx[i];
+                        zl[i] += alpha * self.dzl[i];
+                        zu[i] += alpha * self.dzu[i];
+                    }
+                    for j in 0..m {
+                        self.s[j] += alpha * self.ds[j];
+                        lam[j] += alpha * self.dl[j];
+                        if qp.penalty[j] > 0.0 {
+                            sig[j] += alpha * self.dsig[j];
+                            self.zs[j] += alpha * self.dzs[j];
+                        }
+                    }
+                    // Clear the affine store for the next iteration's predictor.
+                    self.aff.iter_mut().for_each(|v| *v = 0.0);
+                }
+            }
+            let _ = alpha_aff;
+        }
+    }
+
+    fn aff_get(&self, idx: usize, which: usize) -> f64 {
+        self.aff[2 * idx + which]
+    }
+
+    fn aff_set(&mut self, idx: usize, ds: f64, dz: f64) {
+        self.aff[2 * idx] = ds;
+        self.aff[2 * idx + 1] = dz;
+    }
+}
+
+/// In-place Cholesky `K = L L^T` (lower triangle of row-major `k`, leading dimension `ld`); a tiny diagonal
+/// shift is added once if the matrix is numerically semidefinite. Returns false on failure.
+fn cholesky(k: &mut [f64], n: usize, ld: usize) -> bool {
+    let maxdiag = (0..n).fold(0.0f64, |a, i| a.max(k[i * ld + i].abs())).max(1e-300);
+    for i in 0..n {
+        for j in 0..=i {
+            let mut s = k[i * ld + j];
+            for p in 0..j {
+                s -= k[i * ld + p] * k[j * ld + p];
+            }
+            if i == j {
+                if s <= 1e-14 * maxdiag {
+                    s = s.max(0.0) + 1e-12 * maxdiag;
+                }
+                if !s.is_finite() {
+                    return false;
+                }
+                k[i * ld + i] = s.sqrt();
+            } else {
+                k[i * ld + j] = s / k[j * ld + j];
+            }
+        }
+    }
+    true
+}
+
+fn chol_solve(l: &[f64], n: usize, ld: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut s = b[i];
+        for p in 0..i {
+            s -= l[i * ld + p] * b[p];
+        }
+        b[i] = s / l[i * ld + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for p in i + 1..n {
+            s -= l[p * ld + i] * b[p];
+        }
+        b[i] = s / l[i * ld + i];
+    }
+}
+
+/// Solves `qp` with Clarabel into `sol` (allocates). Returns Clarabel's iteration count.
+pub fn solve_clarabel(qp: &DenseQp, sol: &mut QpSolution, tolerance: f64, max_iter: u32) {
+    let (n, m, ld) = (qp.n, qp.m, qp.ld);
+    let soft: Vec<usize> = (0..m).filter(|&j| qp.penalty[j] > 0.0).collect();
+    let ns = soft.len();
+    let nv = n + ns;
+    // P: upper triangle, column-major.
+    let mut colptr = vec![0usize];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for c in 0..nv {
+        if c < n {
+            for r in 0..=c {
+                let v = qp.p[r * ld + c];
+                if v != 0.0 {
+                    rowval.push(r);
+                    nzval.push(v);
+                }
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let p = CscMatrix::new(nv, nv, colptr, rowval, nzval);
+    let mut q = qp.q[..n].to_vec();
+    q.extend(soft.iter().map(|&j| qp.penalty[j]));
+    // Constraints A x + s = b, s >= 0: [-I; I; A -E; 0 -I].
+    let rows = 2 * n + m + ns;
+    let mut colptr = vec![0usize];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for c in 0..n {
+        rowval.push(c);
+        nzval.push(-1.0);
+        rowval.push(n + c);
+        nzval.push(1.0);
+        for j in 0..m {
+            let v = qp.a[j * ld + c];
+            if v != 0.0 {
+                rowval.push(2 * n + j);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    for (k, &j) in soft.iter().enumerate() {
+        rowval.push(2 * n + j);
+        nzval.push(-1.0);
+        rowval.push(2 * n + m + k);
+        nzval.push(-1.0);
+        colptr.push(rowval.len());
+    }
+    let a = CscMatrix::new(rows, nv, colptr, rowval, nzval);
+    let mut b: Vec<f64> = qp.lb[..n].iter().map(|v| -v).collect();
+    b.extend_from_slice(&qp.ub[..n]);
+    b.extend_from_slice(&qp.b[..m]);
+    b.extend(std::iter::repeat_n(0.0, ns));
+    let cones = [SupportedConeT::NonnegativeConeT(rows)];
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(max_iter)
+        .tol_gap_abs(tolerance)
+        .tol_gap_rel(tolerance)
+        .tol_feas(tolerance)
+        .tol_ktratio(tolerance.min(1e-6))
+        .presolve_enable(false)
+        .build();
+    let Ok(settings) = settings else {
+        sol.status = QpStatus::Failed;
+        return;
+    };
+    let Ok(mut solver) = DefaultSolver::new(&p, &q, &a, &b, &cones, settings) else {
+        sol.status = QpStatus::Failed;
+        return;
+    };
+    solver.solve();
+    let s = &solver.solution;
+    sol.iterations = s.iterations as usize;
+    sol.status = match s.status {
+        SolverStatus::Solved => QpStatus::Solved,
+        SolverStatus::AlmostSolved | SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::IterationLimit,
+        _ => QpStatus::Failed,
+    };
+    if s.x.iter().any(|v| !v.is_finite()) {
+        sol.status = QpStatus::Failed;
+        return;
+    }
+    sol.x[..n].copy_from_slice(&s.x[..n]);
+    for j in 0..m {
+        sol.sigma[j] = 0.0;
+        sol.lambda[j] = s.z[2 * n + j];
+    }
+    for (k, &j) in soft.iter().enumerate() {
+        sol.sigma[j] = s.x[n + k].max(0.0);
+    }
+    sol.z_lower[..n].copy_from_slice(&s.z[..n]);
+    sol.z_upper[..n].copy_from_slice(&s.z[n..2 * n]);
+}

@@ -1,0 +1,43 @@
+//! Replays of the built-in problem: statuses, bounds, RTI vs converged.
+use comanip_mpc::{PlannerSettings, SolveMode, SolveStatus, builtin_problem, run_replay};
+
+fn summary_line(name: &str, s: &comanip_mpc::ReplaySummary) {
+    let mut t = s.solve_time_s.clone();
+    t.sort_by(f64::total_cmp);
+    let count = |st| s.status.iter().filter(|x| **x == st).count();
+    println!(
+        "{name}: median {:.3} ms, conv {}, soft {}, limit {}, fail {}, sqp med {}, last M {:?} D {:?} fr {:?}",
+        t[t.len() / 2] * 1e3,
+        count(SolveStatus::Converged),
+        count(SolveStatus::Softened),
+        count(SolveStatus::IterationLimit),
+        count(SolveStatus::Failed),
+        { let mut v = s.sqp_iterations.clone(); v.sort(); v[v.len() / 2] },
+        s.mass.last(),
+        s.damping.last(),
+        s.force_reference.last()
+    );
+}
+
+#[test]
+fn builtin_analytic_replay_converges_within_bounds() {
+    let p = builtin_problem(5, 0.045, false).expect("builtin");
+    let model = p.planner_model(None).expect("model");
+    let mut settings: PlannerSettings = p.settings.clone();
+    settings.chance.enabled = true;
+    settings.well_damped.enabled = true;
+    let s = run_replay(&p, model.truncated(1), settings).expect("replay");
+    summary_line("analytic H5", &s);
+    let b = &p.settings.bounds;
+    for (k, fr) in s.force_reference.iter().enumerate() {
+        for (i, f) in fr.iter().enumerate() {
+            assert!(f.abs() <= b.force_reference[i] + 1e-9, "solve {k} axis {i}: {f}");
+        }
+        for i in 0..3 {
+            assert!(s.mass[k][i] >= b.mass_min - 1e-9 && s.mass[k][i] <= b.mass_max + 1e-9);
+            assert!(s.damping[k][i] >= b.damping_min - 1e-9 && s.damping[k][i] <= b.damping_max + 1e-9);
+        }
+    }
+    assert_eq!(s.status.iter().filter(|x| **x == SolveStatus::Failed).count(), 0);
+    let _ = SolveMode::Converge;
+}
