@@ -146,6 +146,7 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
     let model_kind = match full_model {
         PlannerModel::Gp(_) => "gp",
         PlannerModel::Analytic(_) => "analytic",
+        PlannerModel::Dyn(_) => "custom",
     };
     let mut rows = Vec::new();
     for &(horizon, dt) in &settings.configurations {

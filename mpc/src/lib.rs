@@ -17,8 +17,8 @@ mod qp;
 mod settings;
 
 pub use bench::{BenchRow, PlannerBenchReport, PlannerBenchSettings, run_planner_benchmark, table2_rows};
-pub use model::{AnalyticContact, AnalyticModel, PlannerModel};
-pub use planner::{Plan, Planner, PlannerError, PlannerInput, SolveStatus};
+pub use model::{AnalyticContact, AnalyticModel, PlannerModel, SharedForceModel};
+pub use planner::{Linearisation, Plan, Planner, PlannerError, PlannerInput, SolveStatus};
 pub use problem::{
     ModelSpec, PROBLEM_FILE_VERSION, ProblemError, ProblemFile, ReplayRecord, ReplaySummary, builtin_analytic_mode,
     builtin_gp_models, builtin_problem, builtin_replay, read_problem, run_replay, write_problem,

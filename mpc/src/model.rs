@@ -148,13 +148,28 @@ impl ForceModel for AnalyticModel {
     }
 }
 
+/// Any force model implementation, shared (test doubles, models from other crates).
+pub type SharedForceModel = std::sync::Arc<dyn ForceModel + Send + Sync>;
+
 /// The planner's force models, one per mode.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub enum PlannerModel {
     /// The GP models of a model file.
     Gp(ModelSet),
     /// Analytic models (tests, benchmarks without a model file).
     Analytic(Vec<AnalyticModel>),
+    /// Other implementations of [`ForceModel`], one per mode.
+    Dyn(Vec<SharedForceModel>),
+}
+
+impl std::fmt::Debug for PlannerModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PlannerModel::Gp(m) => f.debug_tuple("Gp").field(&m.modes().len()).finish(),
+            PlannerModel::Analytic(m) => f.debug_tuple("Analytic").field(m).finish(),
+            PlannerModel::Dyn(m) => f.debug_tuple("Dyn").field(&m.len()).finish(),
+        }
+    }
 }
 
 impl PlannerModel {
@@ -163,6 +178,7 @@ impl PlannerModel {
         match self {
             PlannerModel::Gp(m) => m.modes().len(),
             PlannerModel::Analytic(m) => m.len(),
+            PlannerModel::Dyn(m) => m.len(),
         }
     }
 
@@ -171,6 +187,7 @@ impl PlannerModel {
         match self {
             PlannerModel::Gp(m) => m.input_dim(),
             PlannerModel::Analytic(m) => m.first().map_or(0, |a| a.input_dim()),
+            PlannerModel::Dyn(m) => m.first().map_or(0, |a| a.input_dim()),
         }
     }
 
@@ -179,6 +196,7 @@ impl PlannerModel {
         match self {
             PlannerModel::Gp(m) => m.output_dim(),
             PlannerModel::Analytic(m) => m.first().map_or(0, |a| a.output_dim()),
+            PlannerModel::Dyn(m) => m.first().map_or(0, |a| a.output_dim()),
         }
     }
 
@@ -187,6 +205,7 @@ impl PlannerModel {
         match self {
             PlannerModel::Gp(m) => m.modes()[mode].predict_into(x, out),
             PlannerModel::Analytic(m) => m[mode].predict_into(x, out),
+            PlannerModel::Dyn(m) => m[mode].predict_into(x, out),
         }
     }
 
@@ -201,6 +220,7 @@ impl PlannerModel {
                 }
             }
             PlannerModel::Analytic(m) => PlannerModel::Analytic(m.iter().take(n).cloned().collect()),
+            PlannerModel::Dyn(m) => PlannerModel::Dyn(m.iter().take(n).cloned().collect()),
         }
     }
 }

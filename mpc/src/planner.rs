@@ -112,6 +112,19 @@ impl Plan {
     }
 }
 
+/// The condensed linearisation at a point (see [`Planner::linearisation_at`]), physical units.
+#[derive(Debug, Clone)]
+pub struct Linearisation {
+    /// Gradient of the objective with respect to the decision vector.
+    pub gradient: Vec<f64>,
+    /// Gauss-Newton Hessian (row-major, `nz x nz`, the objective is `1/2 dz^T H dz + g^T dz`).
+    pub hessian: Vec<f64>,
+    /// Constraint rows: `c_j(z + dz) ~ c_j(z) + rows[j] . dz`.
+    pub rows: Vec<Vec<f64>>,
+    /// `-c_j(z)`.
+    pub rhs: Vec<f64>,
+}
+
 /// Scaling of the decision variables in the QP (physical = scale * scaled).
 const SCALE_FORCE: f64 = 10.0;
 const SCALE_MASS: f64 = 1.0;
@@ -1283,6 +1296,84 @@ impl Planner {
         let mut st = self.states.clone();
         self.simulate(&self.z, &mut st);
         st
+    }
+
+    /// Diagnostics for tests: linearises at decision vector `z` (on the simulated trajectory, so no defects)
+    /// for the last call's state, belief and impedance, and returns the condensed objective gradient, the
+    /// Gauss-Newton Hessian and the constraint rows in physical units (allocates).
+    pub fn linearisation_at(&mut self, z: &[f64]) -> Linearisation {
+        self.z.copy_from_slice(z);
+        let zz = std::mem::take(&mut self.z);
+        let mut st = std::mem::take(&mut self.states);
+        self.simulate(&zz, &mut st);
+        self.z = zz;
+        self.states = st;
+        self.linearise();
+        self.build_qp();
+        let (nz, ld, m) = (self.nz, self.qp.ld, self.qp.m);
+        let reg = self.s.solver.regularisation;
+        let mut hess = vec![0.0; nz * nz];
+        for a in 0..nz {
+            for b in 0..nz {
+                let mut v = self.qp.p[a * ld + b];
+                if a == b {
+                    v -= reg;
+                }
+                hess[a * nz + b] = v / (self.scale[a] * self.scale[b]);
+            }
+        }
+        Linearisation {
+            gradient: (0..nz).map(|a| self.qp.q[a] / self.scale[a]).collect(),
+            hessian: hess,
+            rows: (0..m).map(|j| (0..nz).map(|a| self.qp.a[j * ld + a] / self.scale[a]).collect()).collect(),
+            rhs: self.qp.b[..m].to_vec(),
+        }
+    }
+
+    /// The soft-constraint functions `c_j(z)` (satisfied when `<= 0`) in the QP's row order: chance rows
+    /// (mode, axis), well-damped rows (mode, step, axis), range rows of the per-step schedule (allocates).
+    pub fn constraint_values(&self, z: &[f64]) -> Vec<f64> {
+        let (n, h) = (self.n, self.h);
+        let mut st = self.states.clone();
+        self.simulate(z, &mut st);
+        let mut out = Vec::new();
+        let mut p = ForcePrediction::zeros(n, n);
+        if self.s.chance.enabled {
+            for md in 0..self.modes {
+                self.model.predict(md, &self.state_ref(&st, md, h).pose[..n], &mut p);
+                for i in 0..n {
+                    if self.s.chance.axes[i] {
+                        out.push(self.chance_value(&p, i));
+                    }
+                }
+            }
+        }
+        if self.s.well_damped.enabled {
+            for md in 0..self.modes {
+                for k in 1..=h {
+                    self.model.predict(md, &self.state_ref(&st, md, k).pose[..n], &mut p);
+                    let adm = self.impedance_at(z, k.min(h - 1));
+                    for i in 0..n {
+                        if self.s.well_damped.axes[i] {
+                            out.push(-self.well_damped_value(&p, &adm, i));
+                        }
+                    }
+                }
+            }
+        }
+        if self.n_range > 0 {
+            let b = &self.s.bounds;
+            for k in 0..h {
+                let adm = self.impedance_at(z, k);
+                for i in 0..n {
+                    out.push(adm.mass[i] - b.mass_max);
+                    out.push(b.mass_min - adm.mass[i]);
+                    out.push(adm.damping[i] - b.damping_max);
+                    out.push(b.damping_min - adm.damping[i]);
+                }
+            }
+        }
+        out
     }
 
     /// The stiffness-free velocity gain `b` of eq. 5 for the given impedance (diagnostics).

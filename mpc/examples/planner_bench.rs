@@ -1,0 +1,26 @@
+//! Runs the planner benchmark: `cargo run --release -p comanip-mpc --example planner_bench [-- --json]
+//! [--analytic] [--clarabel] [--solves N]`.
+use comanip_mpc::{PlannerBenchSettings, QpBackend, builtin_problem, run_planner_benchmark};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let has = |f: &str| args.iter().any(|a| a == f);
+    let mut settings = PlannerBenchSettings::default();
+    if let Some(i) = args.iter().position(|a| a == "--solves") {
+        settings.solves = args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or(200);
+    }
+    if has("--analytic") || has("--clarabel") {
+        let mut p = builtin_problem(5, 0.045, !has("--analytic"))?;
+        if has("--clarabel") {
+            p.settings.solver.qp_backend = QpBackend::Clarabel;
+        }
+        settings.problem = Some(p);
+    }
+    let report = run_planner_benchmark(&settings)?;
+    if has("--json") {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{report}");
+    }
+    Ok(())
+}
