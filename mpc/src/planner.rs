@@ -697,7 +697,17 @@ impl Planner {
             adm.damping[2] * st.velocity[2],
         ];
         let tau = jt.arm.joint_torques(&q, &f);
-        (0..4).map(|k| jt.weights[k] * tau[k] * tau[k]).sum()
+        let mut c: f64 = (0..4).map(|k| jt.weights[k] * tau[k] * tau[k]).sum();
+        if jt.velocity_variance {
+            let j = jt.arm.jacobian(&q);
+            for i in 0..3 {
+                let w = st.covariance[i].vel.max(0.0);
+                for k in 0..4 {
+                    c += jt.weights[k] * (j[i][k] * adm.damping[i]).powi(2) * w;
+                }
+            }
+        }
+        c
     }
 
     // ----- linearisation and QP -----
@@ -954,6 +964,36 @@ impl Planner {
                             self.scatter_impedance(&mut row, k - 1, j, 0.0, gd);
                         }
                         Self::add_residual(&mut qp, &row, r, bw * jt.weights[t], act, nfr, nz);
+                    }
+                    if jt.velocity_variance {
+                        // r_ti = J_it D_i sqrt(Var v_i); dJ_it/dx from the torque Jacobian of a unit force e_i.
+                        for i in 0..3 {
+                            let mut e = [0.0; 3];
+                            e[i] = 1.0;
+                            let tu = jt.arm.torque_jacobians(&q, &e);
+                            let vrow = 2 * n + 3 * i + 2;
+                            let w = (st.covariance[i].vel + 0.0).max(1e-18);
+                            let sw = w.sqrt();
+                            let dd = adm.damping[i];
+                            for t in 0..4 {
+                                if jt.weights[t] == 0.0 {
+                                    continue;
+                                }
+                                let jit = tu.torque[t];
+                                row[..nz].fill(0.0);
+                                let mut r = jit * dd * sw;
+                                for j in 0..3 {
+                                    let gx = tu.wrt_position[t][j] * dd * sw;
+                                    axpy(&mut row[..nz], gx, self.g_row(md, k, j));
+                                    r += gx * self.e_val(md, k, j);
+                                }
+                                let gw = jit * dd / (2.0 * sw);
+                                axpy(&mut row[..nz], gw, self.g_row(md, k, vrow));
+                                r += gw * self.e_val(md, k, vrow);
+                                self.scatter_impedance(&mut row, k - 1, i, 0.0, jit * sw);
+                                Self::add_residual(&mut qp, &row, r, bw * jt.weights[t], act, nfr, nz);
+                            }
+                        }
                     }
                 }
             }

@@ -116,6 +116,10 @@ pub struct JointTorqueCost {
     pub weights: [f64; 4],
     /// The arm (shoulder in the robot base frame, segment lengths). Default shoulder [1.5, 0.15, 0.5] m, 0.45 m.
     pub arm: HumanArm,
+    /// Use the expected cost `E[tau^T Q tau]` over the predicted velocity distribution: adds
+    /// `sum_i Var(v_i) D_i^2 sum_k Q_k J_ik^2` (the damping force the person must supply for the motion the
+    /// model cannot predict). Default true.
+    pub velocity_variance: bool,
 }
 
 impl Default for JointTorqueCost {
@@ -124,6 +128,7 @@ impl Default for JointTorqueCost {
             enabled: false,
             weights: [1e-3; 4],
             arm: HumanArm::default(),
+            velocity_variance: true,
         }
     }
 }
