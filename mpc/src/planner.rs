@@ -412,11 +412,14 @@ impl Planner {
                 status = SolveStatus::Converged;
                 // Take the (tiny) step anyway so the plan is the QP's.
             }
-            match self.s.solver.mode {
-                SolveMode::RealTimeIteration => self.full_step(),
+            let progressed = match self.s.solver.mode {
+                SolveMode::RealTimeIteration => {
+                    self.full_step();
+                    true
+                }
                 SolveMode::Converge => self.line_search_step(),
-            }
-            if converged {
+            };
+            if converged || !progressed {
                 break;
             }
         }
@@ -843,6 +846,7 @@ impl Planner {
     fn add_residual(qp: &mut DenseQp, row: &[f64], r: f64, weight: f64, act: usize, nfr: usize, nz: usize) {
         let ld = qp.ld;
         let w2 = 2.0 * weight;
+        // Lower triangle over the two non-zero column ranges [0, act) and [nfr, nz).
         for a in (0..act).chain(nfr..nz) {
             let ja = row[a];
             if ja == 0.0 {
@@ -851,11 +855,14 @@ impl Planner {
             qp.q[a] += w2 * r * ja;
             let wj = w2 * ja;
             let prow = &mut qp.p[a * ld..a * ld + nz];
-            for b in (0..act).chain(nfr..nz) {
-                if b > a {
-                    break;
+            let lo_end = act.min(a + 1);
+            for (p, x) in prow[..lo_end].iter_mut().zip(&row[..lo_end]) {
+                *p += wj * x;
+            }
+            if a >= nfr {
+                for (p, x) in prow[nfr..=a].iter_mut().zip(&row[nfr..=a]) {
+                    *p += wj * x;
                 }
-                prow[b] += wj * row[b];
             }
         }
     }
@@ -940,13 +947,14 @@ impl Planner {
                 if w.joint_torque.enabled {
                     let jt = &w.joint_torque;
                     let hand = [st.pose[0], st.pose[1], st.pose[2]];
-                    let (q, _) = jt.arm.inverse_kinematics_clamped(&hand);
+                    let (q, jp) = arm_point(&jt.arm, &hand);
                     let f = [
                         adm.damping[0] * st.velocity[0],
                         adm.damping[1] * st.velocity[1],
                         adm.damping[2] * st.velocity[2],
                     ];
-                    let tj = jt.arm.torque_jacobians(&q, &f);
+                    let mut tj = jt.arm.torque_jacobians(&q, &f);
+                    tj.wrt_position = chain_position(&tj.wrt_position, &jp);
                     for t in 0..4 {
                         if jt.weights[t] == 0.0 {
                             continue;
@@ -970,7 +978,8 @@ impl Planner {
                         for i in 0..3 {
                             let mut e = [0.0; 3];
                             e[i] = 1.0;
-                            let tu = jt.arm.torque_jacobians(&q, &e);
+                            let mut tu = jt.arm.torque_jacobians(&q, &e);
+                            tu.wrt_position = chain_position(&tu.wrt_position, &jp);
                             let vrow = 2 * n + 3 * i + 2;
                             let w = (st.covariance[i].vel + 0.0).max(1e-18);
                             let sw = w.sqrt();
@@ -1244,7 +1253,9 @@ impl Planner {
         self.accept_trial();
     }
 
-    fn line_search_step(&mut self) {
+    /// Backtracking on the exact merit (objective + L1 penalties) of the simulated trajectory. Returns false if
+    /// no step along the QP direction decreases it.
+    fn line_search_step(&mut self) -> bool {
         let mut cur = std::mem::take(&mut self.states_trial);
         self.simulate(&self.z, &mut cur);
         let e0 = self.evaluate(&self.z, &cur);
@@ -1256,7 +1267,7 @@ impl Planner {
             let e = self.evaluate(&self.z_trial, &self.states_trial);
             if e.objective + e.penalty <= phi0 + 1e-12 * phi0.abs().max(1.0) {
                 self.accept_trial();
-                return;
+                return true;
             }
             alpha *= 0.5;
         }
@@ -1265,6 +1276,7 @@ impl Planner {
         self.simulate(&self.z, &mut st);
         self.states.copy_from_slice(&st);
         self.states_trial = st;
+        false
     }
 
     fn fallback(&mut self) {
@@ -1430,6 +1442,42 @@ impl Planner {
     pub fn chance_quantile(&self) -> ChanceQuantile {
         self.s.chance.quantile
     }
+}
+
+/// The arm angles for the hand at `hand` and `dP/dx`, the Jacobian of the point actually used: the identity
+/// inside the reach, the radial projection onto the reachable shell outside (so the cost's gradient is exact
+/// for the clamped point).
+fn arm_point(arm: &comanip_models::HumanArm, hand: &[f64; 3]) -> ([f64; 4], [[f64; 3]; 3]) {
+    let (q, clamped) = arm.inverse_kinematics_clamped(hand);
+    let mut jp = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    if clamped {
+        let d = [hand[0] - arm.shoulder[0], hand[1] - arm.shoulder[1], hand[2] - arm.shoulder[2]];
+        let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if r > 1e-9 {
+            let p = arm.forward_kinematics(&q);
+            let rc = ((p[0] - arm.shoulder[0]).powi(2) + (p[1] - arm.shoulder[1]).powi(2) + (p[2] - arm.shoulder[2]).powi(2)).sqrt();
+            let u = [d[0] / r, d[1] / r, d[2] / r];
+            for a in 0..3 {
+                for b in 0..3 {
+                    jp[a][b] = rc / r * (if a == b { 1.0 } else { 0.0 } - u[a] * u[b]);
+                }
+            }
+        } else {
+            jp = [[0.0; 3]; 3];
+        }
+    }
+    (q, jp)
+}
+
+/// `m . jp` for a 4x3 torque-position Jacobian.
+fn chain_position(m: &[[f64; 3]; 4], jp: &[[f64; 3]; 3]) -> [[f64; 3]; 4] {
+    let mut out = [[0.0; 3]; 4];
+    for t in 0..4 {
+        for b in 0..3 {
+            out[t][b] = (0..3).map(|a| m[t][a] * jp[a][b]).sum();
+        }
+    }
+    out
 }
 
 /// The change from `cur` nearest to `delta` that keeps `cur + change` in `[lo, hi]` within `+-rate`.

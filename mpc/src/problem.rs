@@ -249,6 +249,8 @@ pub fn builtin_problem(horizon: usize, dt: f64, use_gp: bool) -> Result<ProblemF
         ..PlannerSettings::default()
     };
     settings.chance.bound = vec![11.8; 3];
+    // The person stands 0.6 m in front of the work piece, shoulder at table height.
+    settings.costs.joint_torque.arm.shoulder = [1.05, 0.15, 0.0];
     let model = if use_gp {
         let set = builtin_gp_models()?;
         ModelSpec::GpInline {

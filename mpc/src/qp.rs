@@ -153,7 +153,6 @@ impl QpSolution {
 }
 
 /// The dense interior-point solver's workspace (allocated once).
-#[derive(Debug, Clone)]
 pub struct DenseIpm {
     ld: usize,
     kkt: Vec<f64>,
@@ -476,38 +475,55 @@ impl DenseIpm {
     }
 }
 
-/// In-place Cholesky `K = L L^T` (lower triangle of row-major `k`, leading dimension `ld`); a tiny diagonal
-/// shift is added once if the matrix is numerically semidefinite. Returns false on failure.
+/// Dot product with four accumulators (lets the compiler use SIMD lanes despite strict FP ordering).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// In-place Cholesky `K = L L^T` (row-oriented, lower triangle of row-major `k` with leading dimension `ld`);
+/// numerically semidefinite pivots get a tiny shift. Returns false on a non-finite pivot.
 fn cholesky(k: &mut [f64], n: usize, ld: usize) -> bool {
     let maxdiag = (0..n).fold(0.0f64, |a, i| a.max(k[i * ld + i].abs())).max(1e-300);
     for i in 0..n {
-        for j in 0..=i {
-            let mut s = k[i * ld + j];
-            for p in 0..j {
-                s -= k[i * ld + p] * k[j * ld + p];
-            }
-            if i == j {
-                if s <= 1e-14 * maxdiag {
-                    s = s.max(0.0) + 1e-12 * maxdiag;
-                }
-                if !s.is_finite() {
-                    return false;
-                }
-                k[i * ld + i] = s.sqrt();
-            } else {
-                k[i * ld + j] = s / k[j * ld + j];
-            }
+        let (before, rest) = k.split_at_mut(i * ld);
+        let ri = &mut rest[..ld];
+        for j in 0..i {
+            let rj = &before[j * ld..j * ld + j + 1];
+            let s = ri[j] - dot(&ri[..j], &rj[..j]);
+            ri[j] = s / rj[j];
         }
+        let mut s = ri[i] - dot(&ri[..i], &ri[..i]);
+        if s <= 1e-14 * maxdiag {
+            s = s.max(0.0) + 1e-12 * maxdiag;
+        }
+        if !s.is_finite() {
+            return false;
+        }
+        ri[i] = s.sqrt();
     }
     true
 }
 
 fn chol_solve(l: &[f64], n: usize, ld: usize, b: &mut [f64]) {
     for i in 0..n {
-        let mut s = b[i];
-        for p in 0..i {
-            s -= l[i * ld + p] * b[p];
-        }
+        let s = b[i] - dot(&l[i * ld..i * ld + i], &b[..i]);
         b[i] = s / l[i * ld + i];
     }
     for i in (0..n).rev() {

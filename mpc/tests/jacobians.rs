@@ -134,3 +134,12 @@ fn constraint_rows_match_finite_differences() {
         }
     }
 }
+
+#[test]
+fn joint_torque_gradient_is_exact_out_of_reach_too() {
+    // Shoulder 1.7 m from the tool: the hand point is clamped onto the reachable shell.
+    let mut s = all_terms(ImpedanceSchedule::Held, ForceCost::Mean);
+    s.costs.joint_torque.arm.shoulder = [2.0, 0.3, 0.5];
+    s.costs.disturbance.enabled = false;
+    check_gradient(s);
+}
