@@ -178,6 +178,7 @@ pub struct Planner {
     sol: QpSolution,
     ipm: DenseIpm,
     plan: Plan,
+    plan_objective_estimate: f64,
 }
 
 fn seg_of(schedule: ImpedanceSchedule, k: usize) -> usize {
@@ -273,6 +274,7 @@ impl Planner {
             qp: DenseQp::with_capacity(nz, m_cap),
             sol: QpSolution::with_capacity(nz, m_cap),
             ipm,
+            plan_objective_estimate: 1.0,
             plan: Plan {
                 dim: n,
                 horizon: h,
@@ -407,7 +409,11 @@ impl Planner {
             }
             kkt = self.kkt_residual();
             let step_max = self.sol.x[..self.nz].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            let converged = kkt <= tol && step_max <= 1e3 * tol.sqrt();
+            // Stationary to rounding: the QP predicts a decrease of the merit below 1e-12 of its value (the
+            // Gauss-Newton model cannot improve the point in any feasible direction).
+            let predicted = self.predicted_decrease();
+            let stalled = predicted <= 1e-12 * (1.0 + self.plan_objective_estimate.abs()) && kkt <= 10.0 * tol;
+            let converged = (kkt <= tol && step_max <= 1e3 * tol.sqrt()) || stalled;
             if converged {
                 status = SolveStatus::Converged;
                 // Take the (tiny) step anyway so the plan is the QP's.
@@ -1024,6 +1030,52 @@ impl Planner {
                 }
             }
         }
+        // Curvature of the covariance trace over the held (M_i, D_i): Gauss-Newton sees none (the cost is linear
+        // in the covariance), which makes the SQP crawl where the damping optimum is interior. Add the 2x2 block
+        // of the exact Hessian with the poses (hence the force variances) frozen, projected onto PSD.
+        if self.s.impedance_schedule == ImpedanceSchedule::Held {
+            let adm = self.impedance_at(&self.z, 0);
+            for i in 0..n {
+                let (qp_i, qv_i) = (w.covariance_position[i], w.covariance_velocity[i]);
+                if qp_i == 0.0 && qv_i == 0.0 {
+                    continue;
+                }
+                let mut hsum = [[0.0; 2]; 2];
+                for md in 0..self.modes {
+                    let bw = self.belief[md];
+                    if bw <= 0.0 {
+                        continue;
+                    }
+                    let cost = |m: f64, d: f64| -> f64 {
+                        let c = axis_coefficients(m, d, self.s.dt, self.s.integrator);
+                        let mut cov = comanip_models::AxisCovariance::default();
+                        let mut total = 0.0;
+                        for k in 0..h {
+                            let sv = self.preds[md * (h + 1) + k].variance[i].max(0.0);
+                            cov = comanip_models::dynamics::step_covariance_axis(&cov, sv, &c, self.s.dt);
+                            total += qp_i * cov.pos + qv_i * cov.vel;
+                        }
+                        total
+                    };
+                    let (m0, d0) = (adm.mass[i], adm.damping[i]);
+                    let (hm, hd) = (1e-3 * m0, 1e-3 * d0);
+                    let f0 = cost(m0, d0);
+                    let hmm = (cost(m0 + hm, d0) - 2.0 * f0 + cost(m0 - hm, d0)) / (hm * hm);
+                    let hdd = (cost(m0, d0 + hd) - 2.0 * f0 + cost(m0, d0 - hd)) / (hd * hd);
+                    let hmd = (cost(m0 + hm, d0 + hd) - cost(m0 + hm, d0 - hd) - cost(m0 - hm, d0 + hd)
+                        + cost(m0 - hm, d0 - hd))
+                        / (4.0 * hm * hd);
+                    hsum[0][0] += bw * hmm;
+                    hsum[1][1] += bw * hdd;
+                    hsum[0][1] += bw * hmd;
+                }
+                let psd = psd2(hsum[0][0], hsum[0][1], hsum[1][1]);
+                let (cm, cd) = (self.mass_col(0, i), self.damping_col(0, i));
+                qp.p[cm * ld + cm] += psd[0];
+                qp.p[cd * ld + cm] += psd[1];
+                qp.p[cd * ld + cd] += psd[2];
+            }
+        }
         // Disturbance cost: exact (convex) Hessian of the closed form over (M, D).
         if w.disturbance.enabled {
             let steps = if self.segs == 1 { 1 } else { h };
@@ -1183,6 +1235,27 @@ impl Planner {
         self.qp = qp;
     }
 
+    /// The merit decrease the QP predicts for its full step (scaled units): `-(q^T x + x^T P x / 2)` minus the
+    /// change of the L1 penalties of the linearised rows.
+    fn predicted_decrease(&self) -> f64 {
+        let (nz, ld) = (self.nz, self.qp.ld);
+        let x = &self.sol.x;
+        let mut v = 0.0;
+        for a in 0..nz {
+            let mut px = 0.0;
+            for b in 0..nz {
+                px += self.qp.p[a * ld + b] * x[b];
+            }
+            v += self.qp.q[a] * x[a] + 0.5 * x[a] * px;
+        }
+        for j in 0..self.qp.m {
+            // Penalty now (violation -b_j at dz = 0) minus at the step (sigma_j).
+            let now = (-self.qp.b[j]).max(0.0);
+            v += self.qp.penalty[j] * (self.sol.sigma[j] - now);
+        }
+        -v
+    }
+
     /// KKT residual of the NLP at the current point, from the QP solution: stationarity `||P dz||_inf`
     /// (= the Lagrangian gradient with the QP multipliers), complementarity of the rows at `dz = 0`.
     fn kkt_residual(&self) -> f64 {
@@ -1261,6 +1334,7 @@ impl Planner {
         let e0 = self.evaluate(&self.z, &cur);
         self.states_trial = cur;
         let phi0 = e0.objective + e0.penalty;
+        self.plan_objective_estimate = phi0;
         let mut alpha = 1.0;
         for _ in 0..10 {
             self.apply_step(alpha, false);
@@ -1478,6 +1552,26 @@ fn chain_position(m: &[[f64; 3]; 4], jp: &[[f64; 3]; 3]) -> [[f64; 3]; 4] {
         }
     }
     out
+}
+
+/// The projection of the symmetric 2x2 `[[a, b], [b, c]]` onto the PSD cone, as `(a', b', c')`.
+fn psd2(a: f64, b: f64, c: f64) -> [f64; 3] {
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return [0.0; 3];
+    }
+    let tr = 0.5 * (a + c);
+    let disc = (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    let (l1, l2) = (tr + disc, tr - disc);
+    if l2 >= 0.0 {
+        return [a, b, c];
+    }
+    if l1 <= 0.0 {
+        return [0.0; 3];
+    }
+    // Keep the positive eigenpair: v = (b, l1 - a) normalised (or the axis when b = 0).
+    let (vx, vy) = if b.abs() > 1e-300 { (b, l1 - a) } else if a >= c { (1.0, 0.0) } else { (0.0, 1.0) };
+    let nn = vx * vx + vy * vy;
+    [l1 * vx * vx / nn, l1 * vx * vy / nn, l1 * vy * vy / nn]
 }
 
 /// The change from `cur` nearest to `delta` that keeps `cur + change` in `[lo, hi]` within `+-rate`.
