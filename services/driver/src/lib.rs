@@ -1,1 +1,39 @@
-//! comanip driver service.
+//! comanip's driver: the only process that commands the robot, so it owns safety.
+//!
+//! Per robot state it renders the admittance of eq. 4 (`f - f_r = M xdd + D xd`, `K = 0`) per axis, with the
+//! force reference `f_r`, mass `M` and damping `D` of the planner's time-indexed [`ImpedancePlan`] step
+//! `k = floor((now - t0) / step_dt)`, integrated semi-implicitly (eq. 5) into the commanded pose and twist.
+//! Around that law it enforces: fallback to a safe impedance along a smooth ramp when the plan expires, hold
+//! when the wrench is stale or invalid, stop when the robot state is stale, limits on force reference,
+//! velocity, acceleration, workspace and gain rates, and refusal of bad plans with the reason counted.
+//!
+//! - [`Driver`]: the pure core, [`Driver::tick`] (no I/O, `now` from the state's stamp, allocation-free).
+//! - [`PlanBuffer`]: a preallocated plan, filled and checked off the real-time thread ([`PlanBuffer::load`]).
+//! - [`Config`]: every setting with unit and range (`services/driver/driver.toml`).
+//! - [`node::run`]: the bus wrapper. Subscribes `streams::ROBOT_STATE` (ticks once per state),
+//!   `streams::SENSING_WRENCH`, `streams::PLANNER_PLAN`; publishes `streams::ROBOT_COMMAND` and
+//!   `streams::DRIVER_STATUS` (50 Hz).
+//! - [`bench::run_bench`]: tick compute time.
+//!
+//! [`ImpedancePlan`]: comanip_protocol::msgs::ImpedancePlan
+#![deny(missing_docs)]
+
+pub mod admittance;
+pub mod bench;
+mod config;
+mod driver;
+mod math;
+pub mod node;
+mod plan;
+pub mod timing;
+
+pub use config::{
+    Bounds, Config, ConfigError, Fallback, Integrator, Limits, PlanRules, RotationMode, SafeImpedance, Timing,
+    Workspace,
+};
+pub use driver::{
+    Command, Driver, DriverSnapshot, FAULT_NAMES, LIMIT_NAMES, Limit, StateInput, WrenchInput, command_is_safe,
+    fault,
+};
+pub use node::{Error, run};
+pub use plan::{PlanBuffer, PlanStep, RejectReason};

@@ -1,0 +1,315 @@
+//! Sensing and driver nodes on an in-process bus against the simulator, in lockstep: the harness publishes
+//! `ft/raw` and `robot/state` from each `SimOutput`, waits for the driver's `robot/command` for that state, and
+//! steps the sim with it.
+
+use std::time::{Duration, Instant};
+
+use comanip_bus::{Bus, ConnectArgs, Publisher, RawPublisher, Receiver, Shutdown};
+use comanip_protocol::msgs::{
+    DriverMode, DriverStatus, ImpedancePlan, ImpedanceStep, RobotCommand, RobotState, SensingStatus,
+};
+use comanip_protocol::ros::{Header, Point, Pose, Quaternion, Time, Twist, Vector3, Wrench, WrenchStamped};
+use comanip_protocol::streams;
+use comanip_sim::{Scenario, Sim, SimOutput};
+
+struct Cell {
+    bus: Bus,
+    shutdown: Shutdown,
+    threads: Vec<std::thread::JoinHandle<()>>,
+    sim: Sim,
+    command: comanip_sim::RobotCommand,
+    ft: Publisher<WrenchStamped>,
+    ft_raw: RawPublisher,
+    wrench_raw: RawPublisher,
+    state: Publisher<RobotState>,
+    plan: Publisher<ImpedancePlan>,
+    commands: Receiver<RobotCommand>,
+    wrenches: Receiver<WrenchStamped>,
+    statuses: Receiver<DriverStatus>,
+    sensing_statuses: Receiver<SensingStatus>,
+    /// Every driver status received, in order.
+    log: Vec<DriverStatus>,
+    sequence: u64,
+    sensing_live: bool,
+    missed_commands: u64,
+    last: Option<SimOutput>,
+    /// Steps whose raw sample is replaced by a NaN payload.
+    poison_ft: std::ops::Range<u64>,
+}
+
+fn state_msg(out: &SimOutput, sequence: u64) -> RobotState {
+    let r = &out.robot;
+    RobotState {
+        header: Header::new(Time::from_nanos(out.time_ns()), "base"),
+        pose: Pose {
+            position: Point::from_array(r.position),
+            orientation: Quaternion::from_array(r.orientation),
+        },
+        twist: Twist {
+            linear: Vector3::from_array(r.linear_velocity),
+            angular: Vector3::from_array(r.angular_velocity),
+        },
+        sequence,
+    }
+}
+
+/// A valid `WrenchStamped` payload with force.x replaced by NaN.
+fn nan_wrench_payload(stamp_ns: u64) -> Vec<u8> {
+    let sentinel = 12345.678_f64;
+    let msg = WrenchStamped {
+        header: Header::new(Time::from_nanos(stamp_ns), "sensor"),
+        wrench: Wrench::from_array([sentinel, 0.0, 0.0, 0.0, 0.0, 0.0]),
+    };
+    let mut bytes = comanip_protocol::encode(&msg).expect("valid");
+    let pattern = sentinel.to_le_bytes();
+    let at = bytes.windows(8).position(|w| w == pattern).expect("sentinel in payload");
+    bytes[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+    bytes
+}
+
+impl Cell {
+    fn start(scenario: &str, driver: comanip_driver::Config) -> Self {
+        let bus = Bus::open(&ConnectArgs::in_process()).expect("bus");
+        let shutdown = Shutdown::new();
+        let mut threads = Vec::new();
+        {
+            let (bus, shutdown) = (bus.clone(), shutdown.clone());
+            threads.push(std::thread::spawn(move || {
+                comanip_sensing::run(&bus, &comanip_sensing::Config::default(), &shutdown).expect("sensing runs");
+            }));
+        }
+        {
+            let (bus, shutdown) = (bus.clone(), shutdown.clone());
+            threads.push(std::thread::spawn(move || {
+                comanip_driver::run(&bus, &driver, &shutdown).expect("driver runs");
+            }));
+        }
+        let sim = Sim::new(Scenario::builtin(scenario).expect("scenario")).expect("sim");
+        let command = sim.initial_command();
+        let cell = Self {
+            ft: bus.publisher(&streams::FT_RAW).expect("pub"),
+            ft_raw: bus.raw_publisher(&streams::FT_RAW.info()).expect("pub"),
+            wrench_raw: bus.raw_publisher(&streams::SENSING_WRENCH.info()).expect("pub"),
+            state: bus.publisher(&streams::ROBOT_STATE).expect("pub"),
+            plan: bus.publisher(&streams::PLANNER_PLAN).expect("pub"),
+            commands: bus.channel(&streams::ROBOT_COMMAND, 1024).expect("sub"),
+            wrenches: bus.channel(&streams::SENSING_WRENCH, 4096).expect("sub"),
+            statuses: bus.channel(&streams::DRIVER_STATUS, 100_000).expect("sub"),
+            sensing_statuses: bus.channel(&streams::SENSING_STATUS, 1000).expect("sub"),
+            bus,
+            shutdown,
+            threads,
+            sim,
+            command,
+            log: Vec::new(),
+            sequence: 0,
+            sensing_live: false,
+            missed_commands: 0,
+            last: None,
+            poison_ft: 0..0,
+        };
+        // Let both nodes declare their subscriptions before the first sample.
+        std::thread::sleep(Duration::from_millis(300));
+        cell
+    }
+
+    /// One lockstep step: sim, publish raw and (once sensing answered) state, wait for the command.
+    fn step(&mut self) -> &SimOutput {
+        let out = self.sim.step(&self.command);
+        let t = out.time_ns();
+        if self.poison_ft.contains(&out.step) {
+            self.ft_raw.put(&nan_wrench_payload(t)).expect("put");
+        } else {
+            let raw = WrenchStamped {
+                header: Header::new(Time::from_nanos(t), "sensor"),
+                wrench: Wrench::from_array(out.ft_raw),
+            };
+            self.ft.put(&raw).expect("put");
+            // Sensing runs beside the driver at the sensor rate: let its wrench for this sample arrive first,
+            // as on a real cell where both streams are 1 kHz.
+            if self.sensing_live {
+                let deadline = Instant::now() + Duration::from_millis(50);
+                while let Some(w) = self.wrenches.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+                    if w.message.header.stamp.as_nanos() >= t {
+                        break;
+                    }
+                }
+            } else {
+                while self.wrenches.try_recv().is_some() {
+                    self.sensing_live = true;
+                }
+            }
+        }
+        self.sequence += 1;
+        self.state.put(&state_msg(&out, self.sequence)).expect("put");
+        let deadline = Instant::now() + Duration::from_millis(200);
+        let mut answered = false;
+        while let Some(c) = self.commands.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+            if c.message.header.stamp.as_nanos() == t {
+                let m = &c.message;
+                self.command = comanip_sim::RobotCommand {
+                    position: m.pose.position.to_array(),
+                    orientation: m.pose.orientation.to_array(),
+                    linear_velocity: m.twist.linear.to_array(),
+                    angular_velocity: m.twist.angular.to_array(),
+                };
+                answered = true;
+                break;
+            }
+        }
+        if !answered {
+            self.missed_commands += 1;
+        }
+        while let Some(s) = self.statuses.try_recv() {
+            self.log.push(s.message);
+        }
+        self.last = Some(out);
+        self.last.as_ref().expect("just set")
+    }
+
+    fn run_for(&mut self, seconds: f64) {
+        let steps = (seconds * 1000.0).round() as u64;
+        for _ in 0..steps {
+            self.step();
+        }
+    }
+
+    fn now_ns(&self) -> u64 {
+        self.last.as_ref().map_or(0, |o| o.time_ns())
+    }
+
+    /// Statuses received so far, after waiting `wait` for stragglers.
+    fn drain_statuses(&mut self, wait: Duration) {
+        std::thread::sleep(wait);
+        while let Some(s) = self.statuses.try_recv() {
+            self.log.push(s.message);
+        }
+    }
+
+    fn publish_plan(&mut self, id: u64, valid_for: f64) {
+        let step = ImpedanceStep {
+            force_reference: Wrench::default(),
+            mass: [20.0, 20.0, 20.0, 0.5, 0.5, 0.5],
+            damping: [1500.0, 1500.0, 1500.0, 10.0, 10.0, 10.0],
+        };
+        let mut plan = ImpedancePlan {
+            plan_id: id,
+            step_dt: 0.05,
+            valid_for,
+            steps: vec![step; 5],
+            ..ImpedancePlan::default()
+        };
+        plan.header = Header::new(Time::from_nanos(self.now_ns()), "base");
+        self.plan.put(&plan).expect("put");
+    }
+
+    fn stop(mut self) -> Vec<DriverStatus> {
+        self.shutdown.trigger();
+        for t in self.threads.drain(..) {
+            t.join().expect("node thread");
+        }
+        let _ = &self.bus;
+        self.log
+    }
+}
+
+fn fast_status() -> comanip_driver::Config {
+    let mut config = comanip_driver::Config::default();
+    // One status per wall millisecond resolves the mode in sim time to a few steps.
+    config.timing.status_rate_hz = 1000.0;
+    // The harness thread shares 2 cores with two nodes and zenoh: do not stop on a scheduling hiccup.
+    config.timing.state_timeout_s = 0.5;
+    config
+}
+
+#[test]
+fn without_a_plan_the_person_moves_the_tool_at_the_safe_impedance() {
+    let mut cell = Cell::start("contact-soft", fast_status());
+    let z0 = cell.sim.robot_state().position[2];
+    cell.run_for(3.0);
+    let out = cell.last.clone().expect("stepped");
+    let z = out.robot.position[2];
+    let missed = cell.missed_commands;
+    cell.drain_statuses(Duration::from_millis(50));
+    let log = cell.stop();
+    assert!(missed < 10, "{missed} commands missed");
+    // The person pulls the hand 9 cm down; at 600 Ns/m the tool follows (and reaches the table at z = 0.46).
+    assert!(z0 - z > 0.03, "the tool moved from {z0} to {z}");
+    let late: Vec<_> = log.iter().filter(|s| s.header.stamp.as_nanos() > 1_000_000_000).collect();
+    assert!(!late.is_empty(), "statuses arrive");
+    for s in &late {
+        assert_eq!(s.mode, DriverMode::Fallback, "{s:?}");
+        assert_eq!(s.mass[0], 10.0);
+        assert_eq!(s.damping[2], 600.0);
+        assert!(s.faults.iter().any(|f| f == "no_plan"));
+    }
+    assert!(late.last().expect("some").timing.compute_p50_us > 0.0);
+}
+
+#[test]
+fn a_plan_that_stops_coming_falls_back_within_50_ms() {
+    let mut cell = Cell::start("contact-soft", fast_status());
+    cell.run_for(0.5);
+    let mut last_expiry = 0;
+    for id in 1..=20u64 {
+        cell.publish_plan(id, 0.2);
+        last_expiry = cell.now_ns() + 200_000_000;
+        cell.run_for(0.05);
+    }
+    cell.run_for(0.5);
+    cell.drain_statuses(Duration::from_millis(50));
+    let log = cell.stop();
+    let mpc: Vec<_> = log.iter().filter(|s| s.mode == DriverMode::Mpc).collect();
+    assert!(!mpc.is_empty(), "the plan was rendered");
+    assert!(mpc.iter().all(|s| s.header.stamp.as_nanos() <= last_expiry));
+    assert!(mpc.iter().any(|s| s.mass[0] > 15.0), "mass ramped towards the plan's 20 kg");
+    let fallback = log
+        .iter()
+        .find(|s| s.header.stamp.as_nanos() > last_expiry && s.mode == DriverMode::Fallback)
+        .expect("fallback after expiry");
+    let delay_ms = (fallback.header.stamp.as_nanos() - last_expiry) as f64 / 1e6;
+    assert!(delay_ms <= 50.0, "fallback {delay_ms} ms after expiry");
+    assert!(fallback.faults.iter().any(|f| f == "plan_expired"));
+    let end = log.last().expect("statuses");
+    assert_eq!(end.plans_accepted, 20);
+    assert_eq!(end.mode, DriverMode::Fallback);
+    eprintln!("fallback {delay_ms:.1} ms of sim time after expiry");
+}
+
+#[test]
+fn nan_wrench_makes_the_driver_hold_and_report_it() {
+    let mut cell = Cell::start("contact-soft", fast_status());
+    cell.run_for(1.0);
+    let start = cell.sim.steps();
+    cell.poison_ft = start + 1..start + 101;
+    cell.run_for(0.1);
+    // A NaN straight on the driver's input stream as well.
+    let t = cell.now_ns();
+    cell.wrench_raw.put(&nan_wrench_payload(t)).expect("put");
+    cell.run_for(0.3);
+    cell.drain_statuses(Duration::from_millis(50));
+    let mut sensing_faults = Vec::new();
+    while let Some(s) = cell.sensing_statuses.try_recv() {
+        sensing_faults.push(s.message);
+    }
+    let log = cell.stop();
+    let from = (start + 10) * 1_000_000;
+    let to = (start + 100) * 1_000_000;
+    let during: Vec<_> = log
+        .iter()
+        .filter(|s| (from..=to).contains(&s.header.stamp.as_nanos()))
+        .collect();
+    assert!(!during.is_empty());
+    for s in &during {
+        assert_eq!(s.mode, DriverMode::Hold, "{s:?}");
+        assert!(s.faults.iter().any(|f| f == "wrench_stale"), "{:?}", s.faults);
+    }
+    assert!(log.iter().any(|s| s.faults.iter().any(|f| f == "wrench_decode_rejected")));
+    let end = log.last().expect("statuses");
+    assert_eq!(end.mode, DriverMode::Fallback, "recovers once the wrench is back");
+    assert!(end.wrench_stale >= 90);
+    assert!(
+        sensing_faults.iter().any(|s| s.faults.iter().any(|f| f == "decode_rejected") && s.rejected >= 100),
+        "sensing reports the rejected samples"
+    );
+}
