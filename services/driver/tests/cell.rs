@@ -35,6 +35,9 @@ struct Cell {
     last: Option<SimOutput>,
     /// Steps whose raw sample is replaced by a NaN payload.
     poison_ft: std::ops::Range<u64>,
+    /// Steps after which the harness waits for a driver status of that step, so the status log resolves the
+    /// mode to a step.
+    sync_status: std::ops::Range<u64>,
 }
 
 fn state_msg(out: &SimOutput, sequence: u64) -> RobotState {
@@ -107,6 +110,7 @@ impl Cell {
             missed_commands: 0,
             last: None,
             poison_ft: 0..0,
+            sync_status: 0..0,
         };
         // Let both nodes declare their subscriptions before the first sample.
         std::thread::sleep(Duration::from_millis(300));
@@ -162,6 +166,16 @@ impl Cell {
         }
         while let Some(s) = self.statuses.try_recv() {
             self.log.push(s.message);
+        }
+        if self.sync_status.contains(&out.step) {
+            let deadline = Instant::now() + Duration::from_millis(100);
+            while self.log.last().is_none_or(|s| s.header.stamp.as_nanos() < t) {
+                let Some(s) = self.statuses.recv_timeout(deadline.saturating_duration_since(Instant::now()))
+                else {
+                    break;
+                };
+                self.log.push(s.message);
+            }
         }
         self.last = Some(out);
         self.last.as_ref().expect("just set")
@@ -256,6 +270,8 @@ fn a_plan_that_stops_coming_falls_back_within_50_ms() {
         last_expiry = cell.now_ns() + 200_000_000;
         cell.run_for(0.05);
     }
+    let expiry_step = last_expiry / 1_000_000;
+    cell.sync_status = expiry_step - 20..expiry_step + 60;
     cell.run_for(0.5);
     cell.drain_statuses(Duration::from_millis(50));
     let log = cell.stop();
@@ -269,6 +285,13 @@ fn a_plan_that_stops_coming_falls_back_within_50_ms() {
         .expect("fallback after expiry");
     let delay_ms = (fallback.header.stamp.as_nanos() - last_expiry) as f64 / 1e6;
     assert!(delay_ms <= 50.0, "fallback {delay_ms} ms after expiry");
+    // The status before it (synchronised per step around the expiry) was still the plan's.
+    let before = log
+        .iter()
+        .rev()
+        .find(|s| s.header.stamp.as_nanos() <= last_expiry)
+        .expect("a status before expiry");
+    assert_eq!(before.mode, DriverMode::Mpc);
     assert!(fallback.faults.iter().any(|f| f == "plan_expired"));
     let end = log.last().expect("statuses");
     assert_eq!(end.plans_accepted, 20);
@@ -282,12 +305,14 @@ fn nan_wrench_makes_the_driver_hold_and_report_it() {
     cell.run_for(1.0);
     let start = cell.sim.steps();
     cell.poison_ft = start + 1..start + 101;
+    cell.sync_status = start + 1..start + 101;
     cell.run_for(0.1);
     // A NaN straight on the driver's input stream as well.
     let t = cell.now_ns();
     cell.wrench_raw.put(&nan_wrench_payload(t)).expect("put");
     cell.run_for(0.3);
-    cell.drain_statuses(Duration::from_millis(50));
+    // Sensing reports at 10 Hz (wall clock): wait for a report after the poisoned samples.
+    cell.drain_statuses(Duration::from_millis(250));
     let mut sensing_faults = Vec::new();
     while let Some(s) = cell.sensing_statuses.try_recv() {
         sensing_faults.push(s.message);
