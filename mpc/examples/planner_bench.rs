@@ -1,5 +1,5 @@
 //! Runs the planner benchmark: `cargo run --release -p comanip-mpc --example planner_bench [-- --json]
-//! [--analytic] [--clarabel] [--solves N]`.
+//! [--analytic] [--clarabel] [--solves N] [--problem FILE] [--write-problem FILE]`.
 use comanip_mpc::{PlannerBenchSettings, QpBackend, builtin_problem, run_planner_benchmark};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -9,7 +9,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(i) = args.iter().position(|a| a == "--solves") {
         settings.solves = args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or(200);
     }
-    if has("--analytic") || has("--clarabel") {
+    let arg = |f: &str| args.iter().position(|a| a == f).and_then(|i| args.get(i + 1)).cloned();
+    if let Some(path) = arg("--write-problem") {
+        let p = builtin_problem(5, 0.045, !has("--analytic"))?;
+        comanip_mpc::write_problem(std::path::Path::new(&path), &p)?;
+        println!("wrote {path}");
+        return Ok(());
+    }
+    if let Some(path) = arg("--problem") {
+        let mut p = comanip_mpc::read_problem(std::path::Path::new(&path))?;
+        if has("--clarabel") {
+            p.settings.solver.qp_backend = QpBackend::Clarabel;
+        }
+        settings.problem = Some(p);
+    } else if has("--analytic") || has("--clarabel") {
         let mut p = builtin_problem(5, 0.045, !has("--analytic"))?;
         if has("--clarabel") {
             p.settings.solver.qp_backend = QpBackend::Clarabel;

@@ -45,6 +45,9 @@ pub struct BenchRow {
     pub p95_solve_ms: f64,
     /// Rate at the median solve time (Hz).
     pub rate_hz: f64,
+    /// Mean on-CPU time per solve (ms) of this thread (Linux schedstat; `None` elsewhere). On a loaded machine
+    /// the wall-clock figures include time the thread waited for a core; this one does not.
+    pub mean_cpu_ms: Option<f64>,
     /// Median SQP iterations per solve.
     pub sqp_iterations_median: f64,
     /// Median QP (interior-point) iterations per solve.
@@ -136,6 +139,12 @@ fn quantile(v: &[f64], q: f64) -> f64 {
     s[idx.min(s.len() - 1)]
 }
 
+/// On-CPU time of the calling thread (ns), from `/proc/thread-self/schedstat` (Linux).
+fn thread_cpu_ns() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
+
 /// Runs the benchmark (release build, one thread).
 pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerBenchReport, ProblemError> {
     let problem = match &settings.problem {
@@ -162,7 +171,12 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
             s.dt = dt;
             let modes = apply(&mut s).min(full_model.modes());
             let model = full_model.truncated(modes);
+            let cpu0 = thread_cpu_ns();
             let summary = run_replay(&prob, model, s)?;
+            let cpu = match (cpu0, thread_cpu_ns()) {
+                (Some(a), Some(b)) => Some((b - a) as f64 * 1e-6 / summary.solve_time_s.len().max(1) as f64),
+                _ => None,
+            };
             let times: Vec<f64> = summary.solve_time_s.iter().map(|t| t * 1e3).collect();
             let sqp: Vec<f64> = summary.sqp_iterations.iter().map(|v| *v as f64).collect();
             let qp: Vec<f64> = summary.qp_iterations.iter().map(|v| *v as f64).collect();
@@ -177,6 +191,7 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
                 median_solve_ms: median,
                 p95_solve_ms: quantile(&times, 0.95),
                 rate_hz: 1e3 / median,
+                mean_cpu_ms: cpu,
                 sqp_iterations_median: quantile(&sqp, 0.5),
                 qp_iterations_median: quantile(&qp, 0.5),
                 final_objective: summary.objective.last().copied().unwrap_or(f64::NAN),
@@ -207,14 +222,14 @@ impl fmt::Display for PlannerBenchReport {
         )?;
         writeln!(
             f,
-            "{:<26} {:>3} {:>6} {:>2} {:>9} {:>9} {:>9} {:>5} {:>5} {:>12} {:>6} {:>6} {:>6} {:>4} {:>6}",
-            "feature", "H", "dt", "N", "med ms", "p95 ms", "rate Hz", "sqp", "qp", "objective", "conv", "soft",
-            "limit", "fail", "paper"
+            "{:<26} {:>3} {:>6} {:>2} {:>9} {:>9} {:>9} {:>8} {:>5} {:>5} {:>12} {:>6} {:>6} {:>6} {:>4} {:>6}",
+            "feature", "H", "dt", "N", "med ms", "p95 ms", "rate Hz", "cpu ms", "sqp", "qp", "objective", "conv",
+            "soft", "limit", "fail", "paper"
         )?;
         for r in &self.rows {
             writeln!(
                 f,
-                "{:<26} {:>3} {:>6.3} {:>2} {:>9.3} {:>9.3} {:>9.0} {:>5.0} {:>5.0} {:>12.5e} {:>5.1}% {:>5.1}% {:>5.1}% {:>4} {:>6}",
+                "{:<26} {:>3} {:>6.3} {:>2} {:>9.3} {:>9.3} {:>9.0} {:>8} {:>5.0} {:>5.0} {:>12.5e} {:>5.1}% {:>5.1}% {:>5.1}% {:>4} {:>6}",
                 r.feature,
                 r.horizon,
                 r.dt_s,
@@ -222,6 +237,7 @@ impl fmt::Display for PlannerBenchReport {
                 r.median_solve_ms,
                 r.p95_solve_ms,
                 r.rate_hz,
+                r.mean_cpu_ms.map_or("-".to_string(), |c| format!("{c:.3}")),
                 r.sqp_iterations_median,
                 r.qp_iterations_median,
                 r.final_objective,

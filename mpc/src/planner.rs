@@ -4,7 +4,7 @@ use std::time::Instant;
 use comanip_models::dynamics::axis_coefficients;
 use comanip_models::{
     Admittance, ChanceQuantile, Discretisation, ForcePrediction, MAX_DIM, StepJacobian, StochasticState,
-    contact_stiffness, contact_stiffness_gradient, h2_free_closed_form, step,
+    h2_free_closed_form, step,
 };
 
 use crate::model::PlannerModel;
@@ -166,8 +166,11 @@ pub struct Planner {
     states_trial: Vec<StochasticState>,
     z_prev: Vec<f64>,
     have_prev: bool,
-    // Linearisation.
+    // Linearisation. `preds[md * (h + 1) + k]` is the prediction at state k of mode md; fresh when it matches
+    // `states` (after a simulation), so the next linearisation does not evaluate the models again.
     preds: Vec<ForcePrediction>,
+    preds_trial: Vec<ForcePrediction>,
+    preds_fresh: bool,
     jacs: Vec<StepJacobian>,
     sens: Vec<f64>,
     off: Vec<f64>,
@@ -265,6 +268,8 @@ impl Planner {
             z_prev: vec![0.0; nz],
             have_prev: false,
             preds: vec![ForcePrediction::zeros(n, n); modes * (h + 1)],
+            preds_trial: vec![ForcePrediction::zeros(n, n); modes * (h + 1)],
+            preds_fresh: false,
             jacs: vec![StepJacobian::zeros(); modes * h],
             sens: vec![0.0; modes * h * ns * nz],
             off: vec![0.0; modes * h * ns],
@@ -429,6 +434,15 @@ impl Planner {
                 break;
             }
         }
+        if !failed {
+            // A model that returned non-finite values along the plan also fails the solve.
+            let e = self.evaluate_current();
+            let finite = |s: &StochasticState| {
+                s.pose.iter().chain(&s.velocity).all(|v| v.is_finite())
+                    && s.covariance.iter().all(|c| c.pos.is_finite() && c.vel.is_finite())
+            };
+            failed = !(e.objective + e.penalty).is_finite() || !self.states.iter().all(finite);
+        }
         if failed {
             self.fallback();
             status = SolveStatus::Failed;
@@ -575,24 +589,39 @@ impl Planner {
         // (multiple shooting keeps the lifted states for the iterations of this call).
         let zz = std::mem::take(&mut self.z);
         let mut st = std::mem::take(&mut self.states);
-        self.simulate(&zz, &mut st);
+        let mut pr = std::mem::take(&mut self.preds);
+        self.simulate_with(&zz, &mut st, Some(&mut pr));
         self.z = zz;
         self.states = st;
+        self.preds = pr;
+        self.preds_fresh = true;
     }
 
     /// Forward simulation of every mode from the measured state with decision vector `z`.
     fn simulate(&self, z: &[f64], states: &mut [StochasticState]) {
+        self.simulate_with(z, states, None);
+    }
+
+    /// Forward simulation that also keeps the model predictions at every state (steps 0..=h).
+    fn simulate_with(&self, z: &[f64], states: &mut [StochasticState], mut preds: Option<&mut [ForcePrediction]>) {
         let (n, h) = (self.n, self.h);
         let mut pred = ForcePrediction::zeros(n, n);
         for md in 0..self.modes {
             let mut cur = self.x0;
             for k in 0..h {
                 self.model.predict(md, &cur.pose[..n], &mut pred);
+                if let Some(p) = preds.as_deref_mut() {
+                    p[md * (h + 1) + k] = pred;
+                }
                 let adm = self.impedance_at(z, k);
                 let mut next = cur;
                 step(&cur, &pred, &adm, &z[k * n..(k + 1) * n], self.disc, &mut next, None);
                 states[md * h + k] = next;
                 cur = next;
+            }
+            if let Some(p) = preds.as_deref_mut() {
+                self.model.predict(md, &cur.pose[..n], &mut pred);
+                p[md * (h + 1) + h] = pred;
             }
         }
     }
@@ -606,6 +635,11 @@ impl Planner {
 
     /// Objective and soft-constraint penalty of a trajectory (exact, not Gauss-Newton).
     fn evaluate(&self, z: &[f64], states: &[StochasticState]) -> Eval {
+        self.evaluate_with(z, states, None)
+    }
+
+    /// [`Self::evaluate`] with the predictions at the states already computed (`preds`, as in `simulate_with`).
+    fn evaluate_with(&self, z: &[f64], states: &[StochasticState], preds: Option<&[ForcePrediction]>) -> Eval {
         let (n, h) = (self.n, self.h);
         let w = &self.s.costs;
         let mut e = Eval::default();
@@ -614,7 +648,10 @@ impl Planner {
             let b = self.belief[md];
             for k in 1..=h {
                 let st = self.state_ref(states, md, k);
-                self.model.predict(md, &st.pose[..n], &mut pred);
+                match preds {
+                    Some(p) => pred = p[md * (h + 1) + k],
+                    None => self.model.predict(md, &st.pose[..n], &mut pred),
+                }
                 let adm = self.impedance_at(z, k - 1);
                 let fr = &z[(k - 1) * n..k * n];
                 let mut c = 0.0;
@@ -682,7 +719,11 @@ impl Planner {
     }
 
     fn evaluate_current(&self) -> Eval {
-        self.evaluate(&self.z, &self.states)
+        if self.preds_fresh {
+            self.evaluate_with(&self.z, &self.states, Some(&self.preds))
+        } else {
+            self.evaluate(&self.z, &self.states)
+        }
     }
 
     fn chance_value(&self, p: &ForcePrediction, i: usize) -> f64 {
@@ -692,7 +733,7 @@ impl Planner {
     /// `D - 4 zeta^2 M K_e / D` (eq. 20 squared, divided by D); >= 0 when satisfied.
     fn well_damped_value(&self, p: &ForcePrediction, adm: &Admittance, i: usize) -> f64 {
         let z2 = 4.0 * self.s.well_damped.zeta.powi(2);
-        let k = contact_stiffness(p, i);
+        let k = smooth_stiffness(p, i).0;
         adm.damping[i] - z2 * adm.mass[i] * k / adm.damping[i]
     }
 
@@ -723,8 +764,13 @@ impl Planner {
 
     fn linearise(&mut self) {
         let (n, h, ns, nz) = (self.n, self.h, self.ns, self.nz);
+        let _ = n;
+        let fresh = self.preds_fresh;
         for md in 0..self.modes {
             for k in 0..=h {
+                if fresh {
+                    break;
+                }
                 let pose = if k == 0 { self.x0.pose } else { self.states[md * h + k - 1].pose };
                 let idx = md * (h + 1) + k;
                 let mut p = self.preds[idx];
@@ -1146,8 +1192,10 @@ impl Planner {
                         }
                         let hv = self.well_damped_value(&p, &adm, i);
                         let (mm, dd) = (adm.mass[i], adm.damping[i]);
-                        let ke = contact_stiffness(&p, i);
-                        contact_stiffness_gradient(&p, i, &mut gk[..n]);
+                        let (ke, dke) = smooth_stiffness(&p, i);
+                        for j in 0..n {
+                            gk[j] = dke * p.mean_hessian[i][i][j];
+                        }
                         let dh_dd = 1.0 + z2 * mm * ke / (dd * dd);
                         let dh_dm = -z2 * ke / dd;
                         row[..nz].fill(0.0);
@@ -1161,6 +1209,18 @@ impl Planner {
                             }
                         }
                         self.scatter_impedance(&mut row, kc, i, -dh_dm, -dh_dd);
+                        // Lagrangian curvature of the row over (M_i, D_i) with the last QP's multiplier: the
+                        // constraint is curved in the impedance, and Gauss-Newton alone overshoots along it.
+                        let lam = self.sol.lambda.get(rix).copied().unwrap_or(0.0).clamp(0.0, self.s.well_damped.penalty);
+                        if lam > 0.0 && self.s.impedance_schedule == ImpedanceSchedule::Held {
+                            let c_dd = 2.0 * z2 * mm * ke / (dd * dd * dd);
+                            let c_md = -z2 * ke / (dd * dd);
+                            let psd = psd2(0.0, lam * c_md, lam * c_dd);
+                            let (cm, cd) = (self.mass_col(0, i), self.damping_col(0, i));
+                            qp.p[cm * ld + cm] += psd[0];
+                            qp.p[cd * ld + cm] += psd[1];
+                            qp.p[cd * ld + cd] += psd[2];
+                        }
                         qp.a[rix * ld..rix * ld + nz].copy_from_slice(&row[..nz]);
                         qp.b[rix] = rhs;
                         qp.penalty[rix] = self.s.well_damped.penalty;
@@ -1310,9 +1370,11 @@ impl Planner {
         } else {
             let zt = std::mem::take(&mut self.z_trial);
             let mut st = std::mem::take(&mut self.states_trial);
-            self.simulate(&zt, &mut st);
+            let mut pt = std::mem::take(&mut self.preds_trial);
+            self.simulate_with(&zt, &mut st, Some(&mut pt));
             self.z_trial = zt;
             self.states_trial = st;
+            self.preds_trial = pt;
         }
     }
 
@@ -1324,32 +1386,38 @@ impl Planner {
     fn full_step(&mut self) {
         self.apply_step(1.0, true);
         self.accept_trial();
+        self.preds_fresh = false;
     }
 
     /// Backtracking on the exact merit (objective + L1 penalties) of the simulated trajectory. Returns false if
     /// no step along the QP direction decreases it.
     fn line_search_step(&mut self) -> bool {
-        let mut cur = std::mem::take(&mut self.states_trial);
-        self.simulate(&self.z, &mut cur);
-        let e0 = self.evaluate(&self.z, &cur);
-        self.states_trial = cur;
+        // In converge mode the states are always a simulation of `z` (warm start and accepted trials), and
+        // `preds` holds the predictions along them.
+        if !self.preds_fresh {
+            let mut st = std::mem::take(&mut self.states);
+            let mut pr = std::mem::take(&mut self.preds);
+            self.simulate_with(&self.z, &mut st, Some(&mut pr));
+            self.states = st;
+            self.preds = pr;
+            self.preds_fresh = true;
+        }
+        let e0 = self.evaluate_with(&self.z, &self.states, Some(&self.preds));
         let phi0 = e0.objective + e0.penalty;
         self.plan_objective_estimate = phi0;
         let mut alpha = 1.0;
         for _ in 0..10 {
             self.apply_step(alpha, false);
-            let e = self.evaluate(&self.z_trial, &self.states_trial);
+            let e = self.evaluate_with(&self.z_trial, &self.states_trial, Some(&self.preds_trial));
             if e.objective + e.penalty <= phi0 + 1e-12 * phi0.abs().max(1.0) {
                 self.accept_trial();
+                std::mem::swap(&mut self.preds, &mut self.preds_trial);
+                self.preds_fresh = true;
                 return true;
             }
             alpha *= 0.5;
         }
-        // No decrease along the QP direction: keep the point but on the simulated trajectory.
-        let mut st = std::mem::take(&mut self.states_trial);
-        self.simulate(&self.z, &mut st);
-        self.states.copy_from_slice(&st);
-        self.states_trial = st;
+        // No decrease along the QP direction: keep the (simulated) point.
         false
     }
 
@@ -1375,6 +1443,7 @@ impl Planner {
         self.simulate(&z, &mut st);
         self.z = z;
         self.states = st;
+        self.preds_fresh = false;
     }
 
     fn write_plan(&mut self, eval: Eval, status: SolveStatus, sqp: usize, qp: usize, kkt: f64, time: f64) {
@@ -1434,6 +1503,7 @@ impl Planner {
         self.simulate(&zz, &mut st);
         self.z = zz;
         self.states = st;
+        self.preds_fresh = false;
         self.linearise();
         self.build_qp();
         let (nz, ld, m) = (self.nz, self.qp.ld, self.qp.m);
@@ -1552,6 +1622,16 @@ fn chain_position(m: &[[f64; 3]; 4], jp: &[[f64; 3]; 3]) -> [[f64; 3]; 4] {
         }
     }
     out
+}
+
+/// Smoothed eq. 19 stiffness `sqrt(s^2 + e^2) - e` of the mean slope `s = d mu_i/d x_i` (e = 100 N/m) and its
+/// derivative with respect to `s`: the magnitude `|s|` of [`comanip_models::contact_stiffness`] without its
+/// kink at zero slope, where a GP's slope changes sign in free space and would stall the line search.
+fn smooth_stiffness(p: &ForcePrediction, i: usize) -> (f64, f64) {
+    const EPS: f64 = 100.0;
+    let s = p.mean_grad[i][i];
+    let r = (s * s + EPS * EPS).sqrt();
+    (r - EPS, s / r)
 }
 
 /// The projection of the symmetric 2x2 `[[a, b], [b, c]]` onto the PSD cone, as `(a', b', c')`.

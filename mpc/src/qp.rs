@@ -292,6 +292,14 @@ impl DenseIpm {
                 sol.status = QpStatus::Solved;
                 return;
             }
+            // Rounding floor: complementarity vanished but the residuals stall a little above the tolerance
+            // (ill-conditioned normal matrix); the point is as good as this precision allows.
+            let loose = 1e3 * tol;
+            let acceptable = rx_max <= loose * (1.0 + qn) && rr_max <= loose * (1.0 + bn) && rs_max <= loose;
+            if acceptable && mu <= 1e-3 * tol {
+                sol.status = QpStatus::Solved;
+                return;
+            }
             // Normal matrix K = P + D_l + D_u + A^T Omega A.
             for j in 0..m {
                 let soft = qp.penalty[j] > 0.0;
@@ -323,7 +331,7 @@ impl DenseIpm {
                 }
             }
             if !cholesky(&mut self.kkt, n, ld) {
-                sol.status = QpStatus::Failed;
+                sol.status = if acceptable { QpStatus::IterationLimit } else { QpStatus::Failed };
                 return;
             }
             // Predictor (tau = 0), then corrector with the Mehrotra centring.

@@ -78,7 +78,8 @@ fn well_damped_raises_damping_before_contact() {
                 for k in 1..=plan.horizon {
                     let st = plan.predicted_state(0, k);
                     builtin_analytic_mode("a", 0.50).predict_into(&st.pose[..3], &mut pred);
-                    let ke = contact_stiffness(&pred, 2);
+                    // The planner's smoothed eq. 19 stiffness, sqrt(s^2 + e^2) - e with e = 100 N/m.
+                    let ke = (contact_stiffness(&pred, 2).powi(2) + 1e4).sqrt() - 100.0;
                     let kc = k.min(plan.horizon - 1);
                     let need = 2.0 * zeta * (plan.mass_at(kc)[2] * ke).sqrt();
                     assert!(plan.damping_at(kc)[2] >= need - 1e-3, "step {k}: D {} < {need}", plan.damping_at(kc)[2]);

@@ -78,7 +78,8 @@ fn clarabel_and_the_dense_ipm_agree() {
         for backend in [QpBackend::Dense, QpBackend::Clarabel] {
             let mut s = PlannerSettings::default();
             s.solver.qp_backend = backend;
-            s.solver.max_iterations = 50;
+            s.solver.max_iterations = 100;
+            s.solver.tolerance = 1e-8;
             s.chance.enabled = constraints;
             s.well_damped.enabled = constraints;
             let mut p = Planner::new(one_mode(), s).expect("planner");
