@@ -57,7 +57,11 @@ impl std::fmt::Display for DriverBenchReport {
             "  {:<32} {:>9.0} {:>9.0} {:>9}",
             "tick (rotational admittance)", self.tick_rot_p50_ns, self.tick_rot_p99_ns, "-"
         )?;
-        writeln!(f, "  {:<32} {:>9.0} {:>9} {:>9}", "plan load (5 steps)", self.plan_load_p50_ns, "-", "-")
+        writeln!(
+            f,
+            "  {:<32} {:>9.0} {:>9} {:>9}",
+            "plan load (5 steps)", self.plan_load_p50_ns, "-", "-"
+        )
     }
 }
 
@@ -111,7 +115,14 @@ fn time_ticks(config: &Config, ticks: usize) -> (Vec<u64>, Vec<u64>) {
         };
         let wrench = WrenchInput {
             stamp_ns: t,
-            wrench: [10.0 * phase.sin(), 5.0 * phase.cos(), -4.0, 0.3 * phase.sin(), 0.0, 0.1],
+            wrench: [
+                10.0 * phase.sin(),
+                5.0 * phase.cos(),
+                -4.0,
+                0.3 * phase.sin(),
+                0.0,
+                0.1,
+            ],
         };
         let start = Instant::now();
         let command = driver.tick(std::hint::black_box(&state), Some(&wrench));

@@ -223,6 +223,9 @@ pub struct Timing {
     pub status_rate_hz: f64,
     /// A tick computing longer than this counts as an overrun, us. Default 500 (Franka's budget); in (0, 1e5].
     pub compute_budget_us: f64,
+    /// Publish commands from a separate thread (a one-slot mailbox), keeping zenoh's allocations off the
+    /// driver thread at the cost of a wake-up per command. Default false (put on the driver thread).
+    pub command_thread: bool,
 }
 
 impl Default for Timing {
@@ -233,6 +236,7 @@ impl Default for Timing {
             max_dt_s: 0.02,
             status_rate_hz: 50.0,
             compute_budget_us: 500.0,
+            command_thread: false,
         }
     }
 }
@@ -311,7 +315,12 @@ fn pair(key: &str, b: [f64; 2], hi: f64) -> Result<(), ConfigError> {
 }
 
 fn within(key: &str, v: f64, b: [f64; 2]) -> Result<(), ConfigError> {
-    check(key, v, v >= b[0] && v <= b[1], &format!("within the bounds [{}, {}]", b[0], b[1]))
+    check(
+        key,
+        v,
+        v >= b[0] && v <= b[1],
+        &format!("within the bounds [{}, {}]", b[0], b[1]),
+    )
 }
 
 impl Config {
@@ -339,7 +348,11 @@ impl Config {
         pair("bounds.inertia_kg_m2", b.inertia_kg_m2, 100.0)?;
         pair("bounds.rot_damping_nms_per_rad", b.rot_damping_nms_per_rad, 1e4)?;
         open_closed("bounds.mass_rate_kg_per_s", b.mass_rate_kg_per_s, 1e4)?;
-        open_closed("bounds.damping_rate_ns_per_m_per_s", b.damping_rate_ns_per_m_per_s, 1e6)?;
+        open_closed(
+            "bounds.damping_rate_ns_per_m_per_s",
+            b.damping_rate_ns_per_m_per_s,
+            1e6,
+        )?;
         open_closed("bounds.inertia_rate_kg_m2_per_s", b.inertia_rate_kg_m2_per_s, 1e3)?;
         open_closed("bounds.rot_damping_rate_per_s", b.rot_damping_rate_per_s, 1e5)?;
         let s = &self.safe;
@@ -355,14 +368,28 @@ impl Config {
         let l = &self.limits;
         open_closed("limits.max_velocity_m_s", l.max_velocity_m_s, 2.0)?;
         open_closed("limits.max_acceleration_m_s2", l.max_acceleration_m_s2, 50.0)?;
-        open_closed("limits.max_angular_velocity_rad_s", l.max_angular_velocity_rad_s, 5.0)?;
+        open_closed(
+            "limits.max_angular_velocity_rad_s",
+            l.max_angular_velocity_rad_s,
+            5.0,
+        )?;
         open_closed(
             "limits.max_angular_acceleration_rad_s2",
             l.max_angular_acceleration_rad_s2,
             100.0,
         )?;
-        closed("limits.max_force_reference_n", l.max_force_reference_n, 0.0, 200.0)?;
-        closed("limits.max_torque_reference_nm", l.max_torque_reference_nm, 0.0, 50.0)?;
+        closed(
+            "limits.max_force_reference_n",
+            l.max_force_reference_n,
+            0.0,
+            200.0,
+        )?;
+        closed(
+            "limits.max_torque_reference_nm",
+            l.max_torque_reference_nm,
+            0.0,
+            50.0,
+        )?;
         open_closed("limits.max_wrench_force_n", l.max_wrench_force_n, 5000.0)?;
         open_closed("limits.max_wrench_torque_nm", l.max_wrench_torque_nm, 500.0)?;
         let w = &self.workspace;
@@ -400,7 +427,14 @@ impl Config {
     pub(crate) fn safe_gains(&self) -> ([f64; 6], [f64; 6]) {
         let s = &self.safe;
         (
-            [s.mass_kg, s.mass_kg, s.mass_kg, s.inertia_kg_m2, s.inertia_kg_m2, s.inertia_kg_m2],
+            [
+                s.mass_kg,
+                s.mass_kg,
+                s.mass_kg,
+                s.inertia_kg_m2,
+                s.inertia_kg_m2,
+                s.inertia_kg_m2,
+            ],
             [
                 s.damping_ns_per_m,
                 s.damping_ns_per_m,

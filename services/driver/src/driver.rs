@@ -103,7 +103,13 @@ pub enum Limit {
 }
 
 /// Names of [`Limit`], by index.
-pub const LIMIT_NAMES: [&str; 5] = ["force_reference", "velocity", "acceleration", "workspace", "gain_rate"];
+pub const LIMIT_NAMES: [&str; 5] = [
+    "force_reference",
+    "velocity",
+    "acceleration",
+    "workspace",
+    "gain_rate",
+];
 
 /// Everything the driver reports, copied out of the core without allocation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -218,7 +224,11 @@ fn hit(faults: &mut u32, hits: &mut [bool; 5], which: Limit) {
 /// `v` reduced in norm by `step` towards zero.
 fn brake(v: V3, step: f64) -> V3 {
     let n = norm(v);
-    if n <= step || n == 0.0 { [0.0; 3] } else { scale(v, (n - step) / n) }
+    if n <= step || n == 0.0 {
+        [0.0; 3]
+    } else {
+        scale(v, (n - step) / n)
+    }
 }
 
 impl Driver {
@@ -327,14 +337,20 @@ impl Driver {
             let step = self.plan.step_at(now_ns);
             return (step.mass, step.damping, step.force_reference, DriverMode::Mpc);
         }
-        *faults |= if self.plan.len > 0 { fault::PLAN_EXPIRED } else { fault::NO_PLAN };
+        *faults |= if self.plan.len > 0 {
+            fault::PLAN_EXPIRED
+        } else {
+            fault::NO_PLAN
+        };
         let ramp = *self.ramp.get_or_insert(Ramp {
             start_ns: now_ns,
             mass: self.mass,
             damping: self.damping,
             force_reference: self.force_reference,
         });
-        let s = smooth_step(now_ns.saturating_sub(ramp.start_ns) as f64 * 1e-9 / self.config.fallback.ramp_time_s);
+        let s = smooth_step(
+            now_ns.saturating_sub(ramp.start_ns) as f64 * 1e-9 / self.config.fallback.ramp_time_s,
+        );
         let mut mass = [0.0; 6];
         let mut damping = [0.0; 6];
         let mut force = [0.0; 6];
@@ -529,8 +545,8 @@ impl Driver {
 
         let mut position = add(self.position, scale(v, dt));
         if inside {
-            for i in 0..3 {
-                position[i] = position[i].clamp(ws.min_m[i], ws.max_m[i]);
+            for ((p, lo), hi) in position.iter_mut().zip(ws.min_m).zip(ws.max_m) {
+                *p = p.clamp(lo, hi);
             }
         }
         let orientation = q_normalize(q_mul(q_exp(scale(w, dt)), self.orientation));

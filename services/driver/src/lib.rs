@@ -28,12 +28,12 @@ mod plan;
 pub mod timing;
 
 pub use config::{
-    Bounds, Config, ConfigError, Fallback, Integrator, Limits, PlanRules, RotationMode, SafeImpedance, Timing,
-    Workspace,
+    Bounds, Config, ConfigError, Fallback, Integrator, Limits, PlanRules, RotationMode, SafeImpedance,
+    Timing, Workspace,
 };
 pub use driver::{
-    Command, Driver, DriverSnapshot, FAULT_NAMES, LIMIT_NAMES, Limit, StateInput, WrenchInput, command_is_safe,
-    fault,
+    Command, Driver, DriverSnapshot, FAULT_NAMES, LIMIT_NAMES, Limit, StateInput, WrenchInput,
+    command_is_safe, fault,
 };
 pub use node::{Error, run};
 pub use plan::{PlanBuffer, PlanStep, RejectReason};

@@ -10,7 +10,9 @@
 //!   buffer into the core ([`Driver::offer_plan`]). Buffers circulate; none is allocated after start-up.
 //! - the driver thread: waits for a state (a silent stream for `timing.state_timeout_s` stops the driver),
 //!   ticks, publishes `robot/command` (validated, encoded into the publisher's reused buffer, drop-when-congested
-//!   QoS, so `put` never blocks), and every `1/status_rate_hz` copies its snapshot and timing into the status
+//!   QoS, so `put` never blocks; zenoh's `put` itself makes about 3 small allocations per call, measured in
+//!   `tests/put_alloc.rs`, so `timing.command_thread = true` hands the command to a publisher thread through a
+//!   one-slot mailbox instead, at the price of a thread wake-up per command), and every `1/status_rate_hz` copies its snapshot and timing into the status
 //!   slot.
 //! - the status thread: builds `DriverStatus` (strings, vectors: allocation is fine here) and publishes it.
 
@@ -19,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use comanip_bus::{Bus, BusError, Shutdown, SubscriberStats};
 use comanip_protocol::msgs::{DriverMode, DriverStatus, LoopTiming, RobotCommand, RobotState};
-use comanip_protocol::ros::{Header, Pose, Point, Quaternion, Time, Twist, Vector3, Wrench};
+use comanip_protocol::ros::{Header, Point, Pose, Quaternion, Time, Twist, Vector3, Wrench};
 use comanip_protocol::streams;
 use thiserror::Error;
 
@@ -48,6 +50,45 @@ pub enum Error {
 struct StateMailbox {
     slot: Mutex<Option<StateInput>>,
     ready: Condvar,
+}
+
+/// One-slot hand-off of commands to the publisher thread (`timing.command_thread = true`): the newest
+/// command wins, and both sides hold the lock only to copy a `Command`.
+struct CommandMailbox {
+    slot: Mutex<Option<Command>>,
+    ready: Condvar,
+}
+
+/// Where the driver thread sends its commands.
+enum CommandSink<'a> {
+    /// `Publisher::put` on the driver thread (about 3 small allocations per call inside zenoh, measured).
+    Direct(&'a mut comanip_bus::Publisher<RobotCommand>, RobotCommand),
+    /// Copy into the mailbox; the publisher thread puts.
+    Thread(&'a CommandMailbox),
+}
+
+impl CommandSink<'_> {
+    fn send(&mut self, command: &Command) {
+        match self {
+            Self::Direct(publisher, message) => {
+                fill(message, command);
+                // `put` fails only on a closed session or an invalid message; the final check in the core
+                // has ruled out the latter, and the next tick retries the former.
+                let _ = publisher.put(message);
+            }
+            Self::Thread(mailbox) => {
+                *lock(&mailbox.slot) = Some(*command);
+                mailbox.ready.notify_one();
+            }
+        }
+    }
+}
+
+fn command_message() -> RobotCommand {
+    RobotCommand {
+        header: Header::new(Time::default(), BASE_FRAME),
+        ..RobotCommand::default()
+    }
 }
 
 struct PlanMailbox {
@@ -154,12 +195,13 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
 
     let w = Arc::clone(&wrench_slot);
     let wrench_stats = Arc::new(SubscriberStats::default());
-    let _wrench_sub = bus.subscribe_with_stats(&streams::SENSING_WRENCH, Arc::clone(&wrench_stats), move |r| {
-        *lock(&w) = Some(WrenchInput {
-            stamp_ns: r.message.header.stamp.as_nanos(),
-            wrench: r.message.wrench.to_array(),
-        });
-    })?;
+    let _wrench_sub =
+        bus.subscribe_with_stats(&streams::SENSING_WRENCH, Arc::clone(&wrench_stats), move |r| {
+            *lock(&w) = Some(WrenchInput {
+                stamp_ns: r.message.header.stamp.as_nanos(),
+                wrench: r.message.wrench.to_array(),
+            });
+        })?;
 
     let p = Arc::clone(&plans);
     let plan_config = config.clone();
@@ -181,6 +223,10 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
     let mut publisher = bus.publisher(&streams::ROBOT_COMMAND)?;
     let mut status_publisher = bus.publisher(&streams::DRIVER_STATUS)?;
 
+    let mailbox = CommandMailbox {
+        slot: Mutex::new(None),
+        ready: Condvar::new(),
+    };
     std::thread::scope(|scope| -> Result<(), Error> {
         let status_thread = std::thread::Builder::new()
             .name("driver-status".into())
@@ -204,9 +250,50 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
             })
             .map_err(|_| Error::Thread("status"))?;
 
-        let result = control_loop(config, shutdown, &states, &wrench_slot, &plans, &status_slot, &mut publisher);
-        // The loop ends only once `shutdown` is set, which also ends the status thread.
+        let mut publisher_thread = None;
+        let sink = if config.timing.command_thread {
+            let mailbox = &mailbox;
+            let publisher = &mut publisher;
+            publisher_thread = Some(
+                std::thread::Builder::new()
+                    .name("driver-command".into())
+                    .spawn_scoped(scope, move || {
+                        let mut message = command_message();
+                        while !shutdown.is_triggered() {
+                            let command = {
+                                let guard = lock(&mailbox.slot);
+                                let (mut guard, _) = mailbox
+                                    .ready
+                                    .wait_timeout_while(guard, Duration::from_millis(10), |c| c.is_none())
+                                    .unwrap_or_else(PoisonError::into_inner);
+                                guard.take()
+                            };
+                            if let Some(command) = command {
+                                fill(&mut message, &command);
+                                let _ = publisher.put(&message);
+                            }
+                        }
+                    })
+                    .map_err(|_| Error::Thread("command"))?,
+            );
+            CommandSink::Thread(mailbox)
+        } else {
+            CommandSink::Direct(&mut publisher, command_message())
+        };
+        let result = control_loop(
+            config,
+            shutdown,
+            &states,
+            &wrench_slot,
+            &plans,
+            &status_slot,
+            sink,
+        );
+        // The loop ends only once `shutdown` is set, which also ends the other threads.
         let _ = status_thread.join();
+        if let Some(t) = publisher_thread {
+            let _ = t.join();
+        }
         result
     })
 }
@@ -219,14 +306,10 @@ fn control_loop(
     wrench_slot: &Mutex<Option<WrenchInput>>,
     plans: &Mutex<PlanMailbox>,
     status_slot: &Mutex<Option<StatusReport>>,
-    publisher: &mut comanip_bus::Publisher<RobotCommand>,
+    mut sink: CommandSink<'_>,
 ) -> Result<(), Error> {
     let mut driver = Driver::new(config);
     let mut stats = LoopStats::default();
-    let mut message = RobotCommand {
-        header: Header::new(Time::default(), BASE_FRAME),
-        ..RobotCommand::default()
-    };
     let mut wrench: Option<WrenchInput> = None;
     let state_timeout = Duration::from_secs_f64(config.timing.state_timeout_s);
     let status_period = Duration::from_secs_f64(1.0 / config.timing.status_rate_hz);
@@ -261,7 +344,9 @@ fn control_loop(
         seen_state = true;
         let start = Instant::now();
         if let Some(previous) = last_start {
-            stats.period.record(start.duration_since(previous).as_nanos() as u64);
+            stats
+                .period
+                .record(start.duration_since(previous).as_nanos() as u64);
         }
         last_start = Some(start);
 
@@ -283,10 +368,7 @@ fn control_loop(
         }
         let command = driver.tick(&state, wrench.as_ref());
         if let Some(command) = command {
-            fill(&mut message, &command);
-            // `put` fails only on a closed session or an invalid message; the final check in the core has
-            // ruled out the latter, and the next tick retries the former.
-            let _ = publisher.put(&message);
+            sink.send(&command);
         }
         let compute = start.elapsed().as_nanos() as u64;
         stats.compute.record(compute);

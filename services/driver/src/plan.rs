@@ -148,7 +148,11 @@ impl PlanBuffer {
         let b = &config.bounds;
         for (slot, step) in self.steps.iter_mut().zip(&plan.steps) {
             let f = step.force_reference.to_array();
-            if f.iter().chain(&step.mass).chain(&step.damping).any(|v| !v.is_finite()) {
+            if f.iter()
+                .chain(&step.mass)
+                .chain(&step.damping)
+                .any(|v| !v.is_finite())
+            {
                 return Err(RejectReason::NonFinite);
             }
             for axis in 0..6 {

@@ -119,7 +119,11 @@ mod tests {
         for ns in 1..=1000u64 {
             h.record(ns % 500);
         }
-        assert!((h.quantile_ns(0.5) - 250.0).abs() <= 10.0, "{}", h.quantile_ns(0.5));
+        assert!(
+            (h.quantile_ns(0.5) - 250.0).abs() <= 10.0,
+            "{}",
+            h.quantile_ns(0.5)
+        );
         assert_eq!(h.max_ns(), 499);
         h.record(10_000);
         assert_eq!(h.quantile_ns(1.0), 10_000.0);

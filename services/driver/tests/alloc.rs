@@ -70,7 +70,11 @@ fn tick_load_and_offer_allocate_nothing() {
             linear_velocity: [0.0; 3],
             angular_velocity: [0.0; 3],
         };
-        let wrench_stamp = if (4000..4100).contains(&k) { t - 50_000_000 } else { t };
+        let wrench_stamp = if (4000..4100).contains(&k) {
+            t - 50_000_000
+        } else {
+            t
+        };
         let wrench = WrenchInput {
             stamp_ns: wrench_stamp,
             wrench: [15.0 * ((k as f64) * 0.01).sin(), 5.0, -3.0, 0.1, 0.0, 0.0],

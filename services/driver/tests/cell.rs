@@ -65,7 +65,10 @@ fn nan_wrench_payload(stamp_ns: u64) -> Vec<u8> {
     };
     let mut bytes = comanip_protocol::encode(&msg).expect("valid");
     let pattern = sentinel.to_le_bytes();
-    let at = bytes.windows(8).position(|w| w == pattern).expect("sentinel in payload");
+    let at = bytes
+        .windows(8)
+        .position(|w| w == pattern)
+        .expect("sentinel in payload");
     bytes[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
     bytes
 }
@@ -78,7 +81,8 @@ impl Cell {
         {
             let (bus, shutdown) = (bus.clone(), shutdown.clone());
             threads.push(std::thread::spawn(move || {
-                comanip_sensing::run(&bus, &comanip_sensing::Config::default(), &shutdown).expect("sensing runs");
+                comanip_sensing::run(&bus, &comanip_sensing::Config::default(), &shutdown)
+                    .expect("sensing runs");
             }));
         }
         {
@@ -133,7 +137,10 @@ impl Cell {
             // as on a real cell where both streams are 1 kHz.
             if self.sensing_live {
                 let deadline = Instant::now() + Duration::from_millis(50);
-                while let Some(w) = self.wrenches.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+                while let Some(w) = self
+                    .wrenches
+                    .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+                {
                     if w.message.header.stamp.as_nanos() >= t {
                         break;
                     }
@@ -148,7 +155,10 @@ impl Cell {
         self.state.put(&state_msg(&out, self.sequence)).expect("put");
         let deadline = Instant::now() + Duration::from_millis(200);
         let mut answered = false;
-        while let Some(c) = self.commands.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+        while let Some(c) = self
+            .commands
+            .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+        {
             if c.message.header.stamp.as_nanos() == t {
                 let m = &c.message;
                 self.command = comanip_sim::RobotCommand {
@@ -170,7 +180,9 @@ impl Cell {
         if self.sync_status.contains(&out.step) {
             let deadline = Instant::now() + Duration::from_millis(100);
             while self.log.last().is_none_or(|s| s.header.stamp.as_nanos() < t) {
-                let Some(s) = self.statuses.recv_timeout(deadline.saturating_duration_since(Instant::now()))
+                let Some(s) = self
+                    .statuses
+                    .recv_timeout(deadline.saturating_duration_since(Instant::now()))
                 else {
                     break;
                 };
@@ -249,7 +261,10 @@ fn without_a_plan_the_person_moves_the_tool_at_the_safe_impedance() {
     assert!(missed < 10, "{missed} commands missed");
     // The person pulls the hand 9 cm down; at 600 Ns/m the tool follows (and reaches the table at z = 0.46).
     assert!(z0 - z > 0.03, "the tool moved from {z0} to {z}");
-    let late: Vec<_> = log.iter().filter(|s| s.header.stamp.as_nanos() > 1_000_000_000).collect();
+    let late: Vec<_> = log
+        .iter()
+        .filter(|s| s.header.stamp.as_nanos() > 1_000_000_000)
+        .collect();
     assert!(!late.is_empty(), "statuses arrive");
     for s in &late {
         assert_eq!(s.mode, DriverMode::Fallback, "{s:?}");
@@ -257,7 +272,17 @@ fn without_a_plan_the_person_moves_the_tool_at_the_safe_impedance() {
         assert_eq!(s.damping[2], 600.0);
         assert!(s.faults.iter().any(|f| f == "no_plan"));
     }
-    assert!(late.last().expect("some").timing.compute_p50_us > 0.0);
+    let timing = late.last().expect("some").timing;
+    assert!(timing.compute_p50_us > 0.0);
+    eprintln!(
+        "driver node in lockstep: tick+publish compute p50 {:.1} us, p99 {:.1} us; period p50 {:.0} us, p99 {:.0} us, max {:.0} us; overruns {}",
+        timing.compute_p50_us,
+        timing.compute_p99_us,
+        timing.period_p50_us,
+        timing.period_p99_us,
+        timing.period_max_us,
+        timing.overruns
+    );
 }
 
 #[test]
@@ -278,7 +303,10 @@ fn a_plan_that_stops_coming_falls_back_within_50_ms() {
     let mpc: Vec<_> = log.iter().filter(|s| s.mode == DriverMode::Mpc).collect();
     assert!(!mpc.is_empty(), "the plan was rendered");
     assert!(mpc.iter().all(|s| s.header.stamp.as_nanos() <= last_expiry));
-    assert!(mpc.iter().any(|s| s.mass[0] > 15.0), "mass ramped towards the plan's 20 kg");
+    assert!(
+        mpc.iter().any(|s| s.mass[0] > 15.0),
+        "mass ramped towards the plan's 20 kg"
+    );
     let fallback = log
         .iter()
         .find(|s| s.header.stamp.as_nanos() > last_expiry && s.mode == DriverMode::Fallback)
@@ -329,12 +357,39 @@ fn nan_wrench_makes_the_driver_hold_and_report_it() {
         assert_eq!(s.mode, DriverMode::Hold, "{s:?}");
         assert!(s.faults.iter().any(|f| f == "wrench_stale"), "{:?}", s.faults);
     }
-    assert!(log.iter().any(|s| s.faults.iter().any(|f| f == "wrench_decode_rejected")));
+    assert!(
+        log.iter()
+            .any(|s| s.faults.iter().any(|f| f == "wrench_decode_rejected"))
+    );
     let end = log.last().expect("statuses");
     assert_eq!(end.mode, DriverMode::Fallback, "recovers once the wrench is back");
     assert!(end.wrench_stale >= 90);
     assert!(
-        sensing_faults.iter().any(|s| s.faults.iter().any(|f| f == "decode_rejected") && s.rejected >= 100),
+        sensing_faults
+            .iter()
+            .any(|s| s.faults.iter().any(|f| f == "decode_rejected") && s.rejected >= 100),
         "sensing reports the rejected samples"
     );
+}
+
+/// Both command paths close the lockstep loop; prints the lockstep rate of each (wall clock, shared 2-core VM).
+#[test]
+fn both_command_paths_close_the_loop() {
+    for thread in [false, true] {
+        let mut config = fast_status();
+        config.timing.command_thread = thread;
+        let mut cell = Cell::start("contact-soft", config);
+        cell.run_for(0.3);
+        let start = Instant::now();
+        cell.run_for(1.0);
+        let rate = 1000.0 / start.elapsed().as_secs_f64();
+        let missed = cell.missed_commands;
+        cell.drain_statuses(Duration::from_millis(20));
+        let log = cell.stop();
+        assert!(missed < 10, "command_thread = {thread}: {missed} commands missed");
+        assert!(log.iter().any(|s| s.mode == DriverMode::Fallback));
+        eprintln!(
+            "command_thread = {thread}: lockstep {rate:.0} steps/s (sim + sensing + driver + bus), {missed} missed"
+        );
+    }
 }

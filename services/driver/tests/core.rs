@@ -114,7 +114,10 @@ fn constant_force_gives_first_order_response() {
         assert_eq!(c.linear_velocity[1], 0.0);
     }
     assert!(worst_discrete < 1e-12, "discrete error {worst_discrete}");
-    assert!(worst_continuous < 0.035 * v_ss, "continuous error {worst_continuous}");
+    assert!(
+        worst_continuous < 0.035 * v_ss,
+        "continuous error {worst_continuous}"
+    );
     let v = rig.last.expect("ticked").linear_velocity[0];
     assert!((v - v_ss).abs() < 1e-4 * v_ss, "steady state {v} vs {v_ss}");
     assert_eq!(rig.driver.snapshot().mode, DriverMode::Fallback);
@@ -166,7 +169,11 @@ fn plan_step_applies_at_its_time() {
     let mut rig = Rig::new(&config);
     rig.tick(fx(0.0));
     let t0 = rig.t_ns;
-    let steps = vec![step(1.0, 10.0, 600.0), step(2.0, 10.0, 600.0), step(3.0, 10.0, 600.0)];
+    let steps = vec![
+        step(1.0, 10.0, 600.0),
+        step(2.0, 10.0, 600.0),
+        step(3.0, 10.0, 600.0),
+    ];
     offer(&mut rig.driver, &config, &plan(7, t0, 0.095, 1.0, steps), t0).expect("accepted");
     let mut seen = Vec::new();
     for k in 1..=400u64 {
@@ -350,8 +357,8 @@ fn bad_plans_are_rejected_with_their_reason() {
     ];
     for (p, reason) in cases {
         let got = offer(&mut driver, &config, p, now);
-        if let Err(r) = got {
-            if matches!(
+        if let Err(r) = got
+            && matches!(
                 r,
                 RejectReason::NonFinite
                     | RejectReason::Mass
@@ -360,10 +367,10 @@ fn bad_plans_are_rejected_with_their_reason() {
                     | RejectReason::StepDt
                     | RejectReason::NoSteps
                     | RejectReason::ValidFor
-            ) {
-                // Found by `load`, off the real-time thread: the node counts these itself.
-                driver.count_reject(r, 1);
-            }
+            )
+        {
+            // Found by `load`, off the real-time thread: the node counts these itself.
+            driver.count_reject(r, 1);
         }
         assert_eq!(got, Err(reason));
     }
@@ -373,9 +380,17 @@ fn bad_plans_are_rejected_with_their_reason() {
     assert_eq!(s.reject_counts[RejectReason::Future.index()], 1);
     assert_eq!(s.plans_accepted, 0);
     // A plan just within the future tolerance is fine; then an older one is refused.
-    offer(&mut driver, &config, &plan(2, now + 5 * MS, 0.1, 0.5, vec![step(0.0, 10.0, 600.0)]), now)
-        .expect("within tolerance");
-    assert_eq!(offer(&mut driver, &config, &good(), now), Err(RejectReason::Older));
+    offer(
+        &mut driver,
+        &config,
+        &plan(2, now + 5 * MS, 0.1, 0.5, vec![step(0.0, 10.0, 600.0)]),
+        now,
+    )
+    .expect("within tolerance");
+    assert_eq!(
+        offer(&mut driver, &config, &good(), now),
+        Err(RejectReason::Older)
+    );
     assert_eq!(driver.snapshot().plans_accepted, 1);
 }
 
@@ -394,7 +409,11 @@ fn workspace_box_and_velocity_limits_hold() {
             [-300.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         };
         let c = rig.tick(f);
-        assert!(c.position[0] <= 0.8 && c.position[2] >= 0.45, "tick {k}: {:?}", c.position);
+        assert!(
+            c.position[0] <= 0.8 && c.position[2] >= 0.45,
+            "tick {k}: {:?}",
+            c.position
+        );
         let speed = c.linear_velocity.iter().map(|v| v * v).sum::<f64>().sqrt();
         assert!(speed <= 0.25 + 1e-12, "tick {k}: speed {speed}");
         commands.push(c);
@@ -403,8 +422,15 @@ fn workspace_box_and_velocity_limits_hold() {
     let at_wall = commands[1999];
     assert!((at_wall.position[0] - 0.8).abs() < 1e-6, "{:?}", at_wall.position);
     assert!((at_wall.position[2] - 0.45).abs() < 1e-6);
-    assert!(at_wall.linear_velocity[0].abs() < 1e-6, "{:?}", at_wall.linear_velocity);
-    assert!(commands[2999].position[0] < 0.7, "free to move away from the wall");
+    assert!(
+        at_wall.linear_velocity[0].abs() < 1e-6,
+        "{:?}",
+        at_wall.linear_velocity
+    );
+    assert!(
+        commands[2999].position[0] < 0.7,
+        "free to move away from the wall"
+    );
     let s = rig.driver.snapshot();
     assert!(s.limit_counts[comanip_driver::Limit::Workspace as usize] > 0);
     assert!(s.limit_counts[comanip_driver::Limit::Velocity as usize] > 0);
@@ -419,7 +445,10 @@ fn gains_never_jump_and_mass_changes_add_no_energy() {
     let mut masses = vec![rig.driver.snapshot().mass];
     let mut dampings = vec![rig.driver.snapshot().damping];
     let mut commands = vec![rig.last.expect("ticked")];
-    for (i, (m, d)) in [(45.0, 4500.0), (2.0, 60.0), (30.0, 100.0)].into_iter().enumerate() {
+    for (i, (m, d)) in [(45.0, 4500.0), (2.0, 60.0), (30.0, 100.0)]
+        .into_iter()
+        .enumerate()
+    {
         let t = rig.t_ns;
         offer(
             &mut rig.driver,
@@ -453,7 +482,11 @@ fn rotational_admittance_when_configured() {
         rig.tick([0.0, 0.0, 0.0, 0.0, 0.0, 2.0]);
     }
     let c = rig.last.expect("ticked");
-    assert!((c.angular_velocity[2] - 0.2).abs() < 1e-3, "{:?}", c.angular_velocity);
+    assert!(
+        (c.angular_velocity[2] - 0.2).abs() < 1e-3,
+        "{:?}",
+        c.angular_velocity
+    );
     assert!(c.orientation[2] > 0.0, "rotated about +z: {:?}", c.orientation);
     let stiff = Config::default();
     let mut rig = Rig::new(&stiff);
@@ -486,7 +519,10 @@ fn final_check_refuses_non_finite_commands() {
     let mut out = good;
     out.position[0] = 1.2;
     assert!(!command_is_safe(&out, &config, true));
-    assert!(command_is_safe(&out, &config, false), "outside the box only if it started outside");
+    assert!(
+        command_is_safe(&out, &config, false),
+        "outside the box only if it started outside"
+    );
     let mut quat = good;
     quat.orientation = [0.0, 0.0, 0.0, 0.9];
     assert!(!command_is_safe(&quat, &config, true));
@@ -513,7 +549,10 @@ fn default_config_file_parses_and_bad_values_name_their_key() {
     let text = include_str!("../driver.toml");
     assert_eq!(Config::from_toml_str(text).expect("parses"), Config::default());
     let err = Config::from_toml_str("[fallback]\nramp_time_s = -1.0\n").expect_err("negative ramp");
-    assert_eq!(err.to_string(), "driver.fallback.ramp_time_s = -1: must be in (0, 10]");
+    assert_eq!(
+        err.to_string(),
+        "driver.fallback.ramp_time_s = -1: must be in (0, 10]"
+    );
     let err = Config::from_toml_str("[safe]\nmass_kg = 60.0\n").expect_err("outside bounds");
     assert!(err.to_string().contains("safe.mass_kg"), "{err}");
     assert!(Config::from_toml_str("[limits]\nunknown = 1\n").is_err());
@@ -531,4 +570,22 @@ fn a_mass_change_never_adds_kinetic_energy() {
             assert!(after == v || (m_new * after - m_old * v).abs() < 1e-12);
         }
     }
+}
+
+#[test]
+fn bench_reports_positive_figures() {
+    let report = comanip_driver::bench::run_bench(&comanip_driver::bench::BenchConfig { ticks: 2000 });
+    assert!(report.tick_p50_ns > 0.0 && report.tick_p99_ns >= report.tick_p50_ns);
+    assert!(report.tick_rot_p50_ns > 0.0 && report.plan_load_p50_ns > 0.0);
+    let json = serde_json::to_value(report).expect("serialises");
+    assert!(json.get("tick_p99_ns").is_some());
+    assert!(report.to_string().contains("tick (rotation stiff)"));
+}
+
+/// `cargo test --release -p comanip-driver --test core -- --ignored --nocapture` prints the full benchmark.
+#[test]
+#[ignore = "benchmark, run by hand"]
+fn bench_full() {
+    let report = comanip_driver::bench::run_bench(&comanip_driver::bench::BenchConfig::default());
+    eprintln!("{report}");
 }

@@ -197,7 +197,12 @@ impl Config {
         closed("tool.mass_kg", t.mass_kg, 0.0, 100.0)?;
         for i in 0..3 {
             closed(&format!("tool.com_m[{i}]"), t.com_m[i], -2.0, 2.0)?;
-            closed(&format!("tool.sensor_to_tcp_m[{i}]"), t.sensor_to_tcp_m[i], -2.0, 2.0)?;
+            closed(
+                &format!("tool.sensor_to_tcp_m[{i}]"),
+                t.sensor_to_tcp_m[i],
+                -2.0,
+                2.0,
+            )?;
             closed(&format!("tool.gravity_m_s2[{i}]"), t.gravity_m_s2[i], -20.0, 20.0)?;
         }
         let p = &self.plausibility;

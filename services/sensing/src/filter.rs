@@ -74,7 +74,10 @@ mod tests {
         }
         assert!((y - 2.5).abs() < 1e-9);
         let at_cutoff = amplitude(100.0);
-        assert!((at_cutoff - std::f64::consts::FRAC_1_SQRT_2).abs() < 0.01, "{at_cutoff}");
+        assert!(
+            (at_cutoff - std::f64::consts::FRAC_1_SQRT_2).abs() < 0.01,
+            "{at_cutoff}"
+        );
         assert!(amplitude(10.0) > 0.99);
         // Two poles: about -40 dB/decade; 400 Hz is near Nyquist where the bilinear zero pulls it lower.
         assert!(amplitude(400.0) < 0.05, "{}", amplitude(400.0));

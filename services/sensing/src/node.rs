@@ -28,6 +28,9 @@ pub enum Error {
     Bus(#[from] BusError),
 }
 
+/// Latest orientation `[x, y, z, w]` and linear speed (m/s) from `robot/state`.
+type PoseSlot = Mutex<Option<([f64; 4], f64)>>;
+
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
@@ -56,7 +59,7 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
     let _alive = bus.declare_alive("sensing")?;
     let raw = bus.channel(&streams::FT_RAW, 256)?;
     let tare = bus.channel(&streams::SENSING_TARE, 8)?;
-    let pose: Arc<Mutex<Option<([f64; 4], f64)>>> = Arc::new(Mutex::new(None));
+    let pose: Arc<PoseSlot> = Arc::new(Mutex::new(None));
     let p = Arc::clone(&pose);
     let _state = bus.subscribe(&streams::ROBOT_STATE, move |r| {
         let v = r.message.twist.linear;

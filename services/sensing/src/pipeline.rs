@@ -159,7 +159,11 @@ impl Sensing {
         if orientation.iter().all(|v| v.is_finite()) {
             self.orientation = Some(q_normalize(orientation));
         }
-        self.speed = if speed_m_s.is_finite() { speed_m_s } else { f64::INFINITY };
+        self.speed = if speed_m_s.is_finite() {
+            speed_m_s
+        } else {
+            f64::INFINITY
+        };
     }
 
     /// Starts a tare over the next `samples` accepted samples (at rest, nobody touching the tool); the output
@@ -205,7 +209,8 @@ impl Sensing {
         if norm(f) > p.max_force_n || norm(t) > p.max_torque_nm {
             return Err(Implausible::OutOfRange);
         }
-        let saturated = (0..3).any(|i| f[i].abs() >= p.saturation_force_n[i] || t[i].abs() >= p.saturation_torque_nm[i]);
+        let saturated =
+            (0..3).any(|i| f[i].abs() >= p.saturation_force_n[i] || t[i].abs() >= p.saturation_torque_nm[i]);
         if saturated {
             return Err(Implausible::Saturated);
         }
@@ -253,8 +258,8 @@ impl Sensing {
 
         if let Some(tare) = &mut self.tare {
             if self.speed <= self.config.tare_max_speed_m_s {
-                for i in 0..6 {
-                    tare.sum[i] += compensated[i];
+                for (sum, c) in tare.sum.iter_mut().zip(compensated) {
+                    *sum += c;
                 }
                 tare.count += 1;
             }

@@ -33,8 +33,8 @@ fn tare_and_gravity_compensation_follow_the_orientation() {
     assert_eq!(s.process(&sample(199, raw)), Outcome::Taring);
     assert!(matches!(s.process(&sample(200, raw)), Outcome::Wrench(_)));
     let snap = s.snapshot();
-    for i in 0..6 {
-        assert!((snap.bias[i] - bias[i]).abs() < 1e-12);
+    for (got, want) in snap.bias.iter().zip(bias) {
+        assert!((got - want).abs() < 1e-12);
     }
     // At rest upright the weight is (0, 0, -9.81) N with no torque: the sim's convention.
     let w = s.payload_wrench([0.0, 0.0, 0.0, 1.0]);
@@ -63,7 +63,12 @@ fn output_is_in_the_base_frame_about_the_control_point() {
     config.tare_samples = 1;
     let mut s = Sensing::new(&config);
     // Tool rotated 90 degrees about z: the sensor's x is the base's y.
-    let q = [0.0, 0.0, std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::FRAC_1_SQRT_2];
+    let q = [
+        0.0,
+        0.0,
+        std::f64::consts::FRAC_1_SQRT_2,
+        std::f64::consts::FRAC_1_SQRT_2,
+    ];
     s.set_pose(q, 0.0);
     s.process(&sample(0, [0.0; 6]));
     // A 10 N force along the sensor's x applied at the TCP (0.1 m below the sensor) reads as a torque
@@ -82,21 +87,43 @@ fn output_is_in_the_base_frame_about_the_control_point() {
 
 #[test]
 fn implausible_samples_are_not_forwarded() {
-    let mut config = Config::default();
-    config.tare_samples = 1;
+    let mut config = Config {
+        tare_samples: 1,
+        ..Config::default()
+    };
     config.tool.mass_kg = 0.0;
     let mut s = Sensing::new(&config);
     s.set_pose([0.0, 0.0, 0.0, 1.0], 0.0);
     s.process(&sample(0, [0.0; 6]));
     let cases = [
-        ([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0], Implausible::NonFinite, fault::NON_FINITE),
-        ([0.0, 0.0, 0.0, 60.0, 0.0, 0.0], Implausible::OutOfRange, fault::OUT_OF_RANGE),
-        ([400.0, 0.0, 400.0, 0.0, 0.0, 0.0], Implausible::OutOfRange, fault::OUT_OF_RANGE),
-        ([0.0, 0.0, 0.0, 0.0, 0.0, 20.0], Implausible::Saturated, fault::SATURATED),
+        (
+            [f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0],
+            Implausible::NonFinite,
+            fault::NON_FINITE,
+        ),
+        (
+            [0.0, 0.0, 0.0, 60.0, 0.0, 0.0],
+            Implausible::OutOfRange,
+            fault::OUT_OF_RANGE,
+        ),
+        (
+            [400.0, 0.0, 400.0, 0.0, 0.0, 0.0],
+            Implausible::OutOfRange,
+            fault::OUT_OF_RANGE,
+        ),
+        (
+            [0.0, 0.0, 0.0, 0.0, 0.0, 20.0],
+            Implausible::Saturated,
+            fault::SATURATED,
+        ),
         ([150.0, 0.0, 0.0, 0.0, 0.0, 0.0], Implausible::Jump, fault::JUMP),
     ];
     for (k, (raw, kind, bit)) in cases.into_iter().enumerate() {
-        assert_eq!(s.process(&sample(k as u64 + 1, raw)), Outcome::Rejected(kind), "{raw:?}");
+        assert_eq!(
+            s.process(&sample(k as u64 + 1, raw)),
+            Outcome::Rejected(kind),
+            "{raw:?}"
+        );
         let snap = s.take_window_faults();
         assert_ne!(snap.faults & bit, 0);
         assert_eq!(s.snapshot().faults & bit, 0, "window cleared");
@@ -112,13 +139,18 @@ fn implausible_samples_are_not_forwarded() {
         }
     }
     // The jump case above already counted one consecutive rejection.
-    assert_eq!(accepted_at, Some(config.plausibility.jump_accept_after as u64 - 2));
+    assert_eq!(
+        accepted_at,
+        Some(config.plausibility.jump_accept_after as u64 - 2)
+    );
 }
 
 #[test]
 fn tare_on_request_replaces_the_bias() {
-    let mut config = Config::default();
-    config.tare_samples = 10;
+    let config = Config {
+        tare_samples: 10,
+        ..Config::default()
+    };
     let mut s = Sensing::new(&config);
     let q = [0.0, 0.0, 0.0, 1.0];
     s.set_pose(q, 0.0);
@@ -198,6 +230,26 @@ fn default_config_file_parses_and_bad_values_name_their_key() {
     let text = include_str!("../sensing.toml");
     assert_eq!(Config::from_toml_str(text).expect("parses"), Config::default());
     let err = Config::from_toml_str("cutoff_hz = 600.0\n").expect_err("above Nyquist");
-    assert!(err.to_string().starts_with("sensing.cutoff_hz = 600: must be in (0, 500)"), "{err}");
+    assert!(
+        err.to_string()
+            .starts_with("sensing.cutoff_hz = 600: must be in (0, 500)"),
+        "{err}"
+    );
     assert!(Config::from_toml_str("[tool]\nmass = 1\n").is_err());
+}
+
+#[test]
+fn bench_reports_positive_figures() {
+    let report = comanip_sensing::bench::run_bench(2000);
+    assert!(report.process_p50_ns > 0.0 && report.process_p99_ns >= report.process_p50_ns);
+    let json = serde_json::to_value(report).expect("serialises");
+    assert!(json.get("process_p50_ns").is_some());
+    assert!(report.to_string().contains("process"));
+}
+
+/// `cargo test --release -p comanip-sensing --test pipeline -- --ignored --nocapture` prints the benchmark.
+#[test]
+#[ignore = "benchmark, run by hand"]
+fn bench_full() {
+    eprintln!("{}", comanip_sensing::bench::run_bench(200_000));
 }
