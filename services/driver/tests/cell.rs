@@ -393,3 +393,34 @@ fn both_command_paths_close_the_loop() {
         );
     }
 }
+
+#[test]
+fn silent_robot_state_stops_the_driver_and_it_resumes() {
+    let mut config = fast_status();
+    config.timing.state_timeout_s = 0.02;
+    let mut cell = Cell::start("contact-soft", config);
+    cell.run_for(0.3);
+    // The robot goes silent for 100 ms of wall clock.
+    std::thread::sleep(Duration::from_millis(100));
+    cell.drain_statuses(Duration::from_millis(10));
+    let stopped = cell
+        .log
+        .iter()
+        .rev()
+        .find(|s| s.mode == DriverMode::Stopped)
+        .cloned()
+        .expect("a stopped status");
+    assert!(stopped.state_stale >= 1);
+    assert!(
+        stopped.faults.iter().any(|f| f == "state_stale"),
+        "{:?}",
+        stopped.faults
+    );
+    let missed_before = cell.missed_commands;
+    cell.run_for(0.3);
+    let missed = cell.missed_commands - missed_before;
+    cell.drain_statuses(Duration::from_millis(20));
+    let log = cell.stop();
+    assert!(missed < 10, "{missed} commands missed after resuming");
+    assert_ne!(log.last().expect("statuses").mode, DriverMode::Stopped);
+}
