@@ -9,7 +9,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(i) = args.iter().position(|a| a == "--solves") {
         settings.solves = args.get(i + 1).and_then(|v| v.parse().ok()).unwrap_or(200);
     }
-    let arg = |f: &str| args.iter().position(|a| a == f).and_then(|i| args.get(i + 1)).cloned();
+    let arg = |f: &str| {
+        args.iter()
+            .position(|a| a == f)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
     if let Some(path) = arg("--write-problem") {
         let p = builtin_problem(5, 0.045, !has("--analytic"))?;
         comanip_mpc::write_problem(std::path::Path::new(&path), &p)?;

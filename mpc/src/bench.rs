@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use crate::model::PlannerModel;
 use crate::problem::{ProblemError, ProblemFile, builtin_problem, builtin_replay, run_replay};
-use crate::settings::PlannerSettings;
+use crate::settings::{PlannerSettings, SolveMode};
 
 /// Benchmark settings.
 #[derive(Debug, Clone)]
@@ -16,6 +16,8 @@ pub struct PlannerBenchSettings {
     pub configurations: Vec<(usize, f64)>,
     /// Solves per row (consecutive replay records, warm-started). Default 200.
     pub solves: usize,
+    /// Solve modes to run every row in. Default converge and real-time iteration.
+    pub modes: Vec<SolveMode>,
 }
 
 impl Default for PlannerBenchSettings {
@@ -24,6 +26,7 @@ impl Default for PlannerBenchSettings {
             problem: None,
             configurations: vec![(5, 0.045), (20, 0.02)],
             solves: 200,
+            modes: vec![SolveMode::Converge, SolveMode::RealTimeIteration],
         }
     }
 }
@@ -33,6 +36,8 @@ impl Default for PlannerBenchSettings {
 pub struct BenchRow {
     /// Feature (Table 2 row) name.
     pub feature: String,
+    /// Solve mode (`converge` or `real_time_iteration`).
+    pub mode: SolveMode,
     /// Horizon steps.
     pub horizon: usize,
     /// Step (s).
@@ -81,8 +86,12 @@ pub struct PlannerBenchReport {
     pub rows: Vec<BenchRow>,
 }
 
+/// One Table 2 row: name, the paper's rate (Hz), and the change to the baseline settings returning the number
+/// of modes to use.
+pub type Table2Row = (&'static str, Option<f64>, fn(&mut PlannerSettings) -> usize);
+
 /// The Table 2 rows: name, the paper's rate, and the change to the baseline settings (and the mode count).
-pub fn table2_rows() -> Vec<(&'static str, Option<f64>, fn(&mut PlannerSettings) -> usize)> {
+pub fn table2_rows() -> Vec<Table2Row> {
     fn baseline(_: &mut PlannerSettings) -> usize {
         1
     }
@@ -165,42 +174,48 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
             prob.replay = builtin_replay(settings.solves, dt, full_model.modes());
         }
         prob.replay.truncate(settings.solves);
-        for (name, paper, apply) in table2_rows() {
-            let mut s = prob.settings.clone();
-            s.horizon = horizon;
-            s.dt = dt;
-            let modes = apply(&mut s).min(full_model.modes());
-            let model = full_model.truncated(modes);
-            let cpu0 = thread_cpu_ns();
-            let summary = run_replay(&prob, model, s)?;
-            let cpu = match (cpu0, thread_cpu_ns()) {
-                (Some(a), Some(b)) => Some((b - a) as f64 * 1e-6 / summary.solve_time_s.len().max(1) as f64),
-                _ => None,
-            };
-            let times: Vec<f64> = summary.solve_time_s.iter().map(|t| t * 1e3).collect();
-            let sqp: Vec<f64> = summary.sqp_iterations.iter().map(|v| *v as f64).collect();
-            let qp: Vec<f64> = summary.qp_iterations.iter().map(|v| *v as f64).collect();
-            let count = |st: crate::SolveStatus| summary.status.iter().filter(|s| **s == st).count();
-            let total = summary.status.len().max(1) as f64;
-            let median = quantile(&times, 0.5);
-            rows.push(BenchRow {
-                feature: name.to_string(),
-                horizon,
-                dt_s: dt,
-                modes,
-                median_solve_ms: median,
-                p95_solve_ms: quantile(&times, 0.95),
-                rate_hz: 1e3 / median,
-                mean_cpu_ms: cpu,
-                sqp_iterations_median: quantile(&sqp, 0.5),
-                qp_iterations_median: quantile(&qp, 0.5),
-                final_objective: summary.objective.last().copied().unwrap_or(f64::NAN),
-                converged_share: count(crate::SolveStatus::Converged) as f64 / total,
-                softened_share: count(crate::SolveStatus::Softened) as f64 / total,
-                iteration_limit_share: count(crate::SolveStatus::IterationLimit) as f64 / total,
-                failed: count(crate::SolveStatus::Failed),
-                paper_rate_hz: paper,
-            });
+        for &mode in &settings.modes {
+            for (name, paper, apply) in table2_rows() {
+                let mut s = prob.settings.clone();
+                s.horizon = horizon;
+                s.dt = dt;
+                s.solver.mode = mode;
+                let modes = apply(&mut s).min(full_model.modes());
+                let model = full_model.truncated(modes);
+                let cpu0 = thread_cpu_ns();
+                let summary = run_replay(&prob, model, s)?;
+                let cpu = match (cpu0, thread_cpu_ns()) {
+                    (Some(a), Some(b)) => {
+                        Some((b - a) as f64 * 1e-6 / summary.solve_time_s.len().max(1) as f64)
+                    }
+                    _ => None,
+                };
+                let times: Vec<f64> = summary.solve_time_s.iter().map(|t| t * 1e3).collect();
+                let sqp: Vec<f64> = summary.sqp_iterations.iter().map(|v| *v as f64).collect();
+                let qp: Vec<f64> = summary.qp_iterations.iter().map(|v| *v as f64).collect();
+                let count = |st: crate::SolveStatus| summary.status.iter().filter(|s| **s == st).count();
+                let total = summary.status.len().max(1) as f64;
+                let median = quantile(&times, 0.5);
+                rows.push(BenchRow {
+                    feature: name.to_string(),
+                    mode,
+                    horizon,
+                    dt_s: dt,
+                    modes,
+                    median_solve_ms: median,
+                    p95_solve_ms: quantile(&times, 0.95),
+                    rate_hz: 1e3 / median,
+                    mean_cpu_ms: cpu,
+                    sqp_iterations_median: quantile(&sqp, 0.5),
+                    qp_iterations_median: quantile(&qp, 0.5),
+                    final_objective: summary.objective.last().copied().unwrap_or(f64::NAN),
+                    converged_share: count(crate::SolveStatus::Converged) as f64 / total,
+                    softened_share: count(crate::SolveStatus::Softened) as f64 / total,
+                    iteration_limit_share: count(crate::SolveStatus::IterationLimit) as f64 / total,
+                    failed: count(crate::SolveStatus::Failed),
+                    paper_rate_hz: paper,
+                });
+            }
         }
     }
     Ok(PlannerBenchReport {
@@ -222,15 +237,34 @@ impl fmt::Display for PlannerBenchReport {
         )?;
         writeln!(
             f,
-            "{:<26} {:>3} {:>6} {:>2} {:>9} {:>9} {:>9} {:>8} {:>5} {:>5} {:>12} {:>6} {:>6} {:>6} {:>4} {:>6}",
-            "feature", "H", "dt", "N", "med ms", "p95 ms", "rate Hz", "cpu ms", "sqp", "qp", "objective", "conv",
-            "soft", "limit", "fail", "paper"
+            "{:<26} {:>4} {:>3} {:>6} {:>2} {:>9} {:>9} {:>9} {:>8} {:>5} {:>5} {:>12} {:>6} {:>6} {:>6} {:>4} {:>6}",
+            "feature",
+            "mode",
+            "H",
+            "dt",
+            "N",
+            "med ms",
+            "p95 ms",
+            "rate Hz",
+            "cpu ms",
+            "sqp",
+            "qp",
+            "objective",
+            "conv",
+            "soft",
+            "limit",
+            "fail",
+            "paper"
         )?;
         for r in &self.rows {
             writeln!(
                 f,
-                "{:<26} {:>3} {:>6.3} {:>2} {:>9.3} {:>9.3} {:>9.0} {:>8} {:>5.0} {:>5.0} {:>12.5e} {:>5.1}% {:>5.1}% {:>5.1}% {:>4} {:>6}",
+                "{:<26} {:>4} {:>3} {:>6.3} {:>2} {:>9.3} {:>9.3} {:>9.0} {:>8} {:>5.0} {:>5.0} {:>12.5e} {:>5.1}% {:>5.1}% {:>5.1}% {:>4} {:>6}",
                 r.feature,
+                match r.mode {
+                    SolveMode::Converge => "conv",
+                    SolveMode::RealTimeIteration => "rti",
+                },
                 r.horizon,
                 r.dt_s,
                 r.modes,

@@ -6,7 +6,9 @@
 //! [`comanip_models`], for N modes weighted by the belief. [`PlannerSettings`] holds every weight, bound and
 //! constraint (validated in one place); a call returns a [`Plan`] with a [`SolveStatus`]. [`ProblemFile`] is the
 //! JSON problem (models, settings, initial impedance, a replay of states); [`run_planner_benchmark`] replays
-//! the paper's Table 2 rows. The formulation, settings and status codes are documented in `mpc/README.md`.
+//! the paper's Table 2 rows. The formulation, settings and status codes (the README, included below):
+//!
+#![doc = include_str!("../README.md")]
 #![deny(missing_docs)]
 
 mod bench;
@@ -16,12 +18,15 @@ mod problem;
 mod qp;
 mod settings;
 
-pub use bench::{BenchRow, PlannerBenchReport, PlannerBenchSettings, run_planner_benchmark, table2_rows};
+pub use bench::{
+    BenchRow, PlannerBenchReport, PlannerBenchSettings, Table2Row, run_planner_benchmark, table2_rows,
+};
 pub use model::{AnalyticContact, AnalyticModel, PlannerModel, SharedForceModel};
 pub use planner::{Linearisation, Plan, Planner, PlannerError, PlannerInput, SolveStatus};
 pub use problem::{
-    ModelSpec, PROBLEM_FILE_VERSION, ProblemError, ProblemFile, ReplayRecord, ReplaySummary, builtin_analytic_mode,
-    builtin_gp_models, builtin_problem, builtin_replay, read_problem, run_replay, write_problem,
+    ModelSpec, PROBLEM_FILE_VERSION, ProblemError, ProblemFile, ReplayRecord, ReplaySummary,
+    builtin_analytic_mode, builtin_gp_models, builtin_problem, builtin_replay, read_problem, run_replay,
+    write_problem,
 };
 pub use qp::{DenseIpm, DenseQp, QpSolution, QpStatus, solve_clarabel};
 pub use settings::{

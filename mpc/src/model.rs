@@ -1,4 +1,6 @@
 //! The force models the planner uses: the GP [`ModelSet`] or an analytic model per mode.
+// Index loops mirror the matrix formulas (rows, columns, steps); iterator chains would hide them.
+#![allow(clippy::needless_range_loop)]
 use comanip_models::{ForceModel, ForcePrediction, MAX_DIM, ModelSet};
 use serde::{Deserialize, Serialize};
 
@@ -86,7 +88,10 @@ impl AnalyticModel {
         ];
         for (f, l) in lens {
             if l != dim {
-                return Err(format!("model `{}`: `{f}` has {l} entries, expected {dim}", self.name));
+                return Err(format!(
+                    "model `{}`: `{f}` has {l} entries, expected {dim}",
+                    self.name
+                ));
             }
         }
         if !(self.bump_width > 0.0 && self.bump_width.is_finite()) {
@@ -94,7 +99,10 @@ impl AnalyticModel {
         }
         for i in 0..dim {
             if !(self.variance[i] > 0.0 && self.variance_bump[i] >= 0.0) {
-                return Err(format!("model `{}`: variances must be > 0 (bump >= 0) on axis {i}", self.name));
+                return Err(format!(
+                    "model `{}`: variances must be > 0 (bump >= 0) on axis {i}",
+                    self.name
+                ));
             }
             if let Some(c) = self.contact[i]
                 && !(c.stiffness >= 0.0 && c.sharpness > 0.0 && (c.side == 1.0 || c.side == -1.0))

@@ -1,4 +1,6 @@
 //! The SQP planner: multiple-shooting NLP of eq. 13, condensed Gauss-Newton QPs, warm start, RTI, status.
+// Index loops mirror the matrix formulas (rows, columns, steps); iterator chains would hide them.
+#![allow(clippy::needless_range_loop)]
 use std::time::Instant;
 
 use comanip_models::dynamics::axis_coefficients;
@@ -222,8 +224,16 @@ impl Planner {
         let ns = 5 * n;
         let chance_axes = settings.chance.axes.iter().filter(|a| **a).count();
         let wd_axes = settings.well_damped.axes.iter().filter(|a| **a).count();
-        let n_chance = if settings.chance.enabled { modes * chance_axes } else { 0 };
-        let n_wd = if settings.well_damped.enabled { modes * h * wd_axes } else { 0 };
+        let n_chance = if settings.chance.enabled {
+            modes * chance_axes
+        } else {
+            0
+        };
+        let n_wd = if settings.well_damped.enabled {
+            modes * h * wd_axes
+        } else {
+            0
+        };
         let n_range = match settings.impedance_schedule {
             ImpedanceSchedule::Held => 0,
             ImpedanceSchedule::PerStep => 4 * h * n,
@@ -417,7 +427,8 @@ impl Planner {
             // Stationary to rounding: the QP predicts a decrease of the merit below 1e-12 of its value (the
             // Gauss-Newton model cannot improve the point in any feasible direction).
             let predicted = self.predicted_decrease();
-            let stalled = predicted <= 1e-12 * (1.0 + self.plan_objective_estimate.abs()) && kkt <= 10.0 * tol;
+            let stalled =
+                predicted <= 1e-12 * (1.0 + self.plan_objective_estimate.abs()) && kkt <= 10.0 * tol;
             let converged = (kkt <= tol && step_max <= 1e3 * tol.sqrt()) || stalled;
             if converged {
                 status = SolveStatus::Converged;
@@ -439,7 +450,9 @@ impl Planner {
             let e = self.evaluate_current();
             let finite = |s: &StochasticState| {
                 s.pose.iter().chain(&s.velocity).all(|v| v.is_finite())
-                    && s.covariance.iter().all(|c| c.pos.is_finite() && c.vel.is_finite())
+                    && s.covariance
+                        .iter()
+                        .all(|c| c.pos.is_finite() && c.vel.is_finite())
             };
             failed = !(e.objective + e.penalty).is_finite() || !self.states.iter().all(finite);
         }
@@ -603,7 +616,12 @@ impl Planner {
     }
 
     /// Forward simulation that also keeps the model predictions at every state (steps 0..=h).
-    fn simulate_with(&self, z: &[f64], states: &mut [StochasticState], mut preds: Option<&mut [ForcePrediction]>) {
+    fn simulate_with(
+        &self,
+        z: &[f64],
+        states: &mut [StochasticState],
+        mut preds: Option<&mut [ForcePrediction]>,
+    ) {
         let (n, h) = (self.n, self.h);
         let mut pred = ForcePrediction::zeros(n, n);
         for md in 0..self.modes {
@@ -615,7 +633,15 @@ impl Planner {
                 }
                 let adm = self.impedance_at(z, k);
                 let mut next = cur;
-                step(&cur, &pred, &adm, &z[k * n..(k + 1) * n], self.disc, &mut next, None);
+                step(
+                    &cur,
+                    &pred,
+                    &adm,
+                    &z[k * n..(k + 1) * n],
+                    self.disc,
+                    &mut next,
+                    None,
+                );
                 states[md * h + k] = next;
                 cur = next;
             }
@@ -628,7 +654,11 @@ impl Planner {
 
     /// The state after `k` steps of mode `md` (k = 0 is the measured state).
     fn state_ref<'a>(&'a self, states: &'a [StochasticState], md: usize, k: usize) -> &'a StochasticState {
-        if k == 0 { &self.x0 } else { &states[md * self.h + k - 1] }
+        if k == 0 {
+            &self.x0
+        } else {
+            &states[md * self.h + k - 1]
+        }
     }
 
     // ----- evaluation -----
@@ -639,7 +669,12 @@ impl Planner {
     }
 
     /// [`Self::evaluate`] with the predictions at the states already computed (`preds`, as in `simulate_with`).
-    fn evaluate_with(&self, z: &[f64], states: &[StochasticState], preds: Option<&[ForcePrediction]>) -> Eval {
+    fn evaluate_with(
+        &self,
+        z: &[f64],
+        states: &[StochasticState],
+        preds: Option<&[ForcePrediction]>,
+    ) -> Eval {
         let (n, h) = (self.n, self.h);
         let w = &self.s.costs;
         let mut e = Eval::default();
@@ -657,7 +692,8 @@ impl Planner {
                 let mut c = 0.0;
                 for i in 0..n {
                     c += w.velocity[i] * st.velocity[i].powi(2);
-                    c += w.covariance_position[i] * st.covariance[i].pos + w.covariance_velocity[i] * st.covariance[i].vel;
+                    c += w.covariance_position[i] * st.covariance[i].pos
+                        + w.covariance_velocity[i] * st.covariance[i].vel;
                     let f = match w.force_cost {
                         ForceCost::Mean => pred.mean[i],
                         ForceCost::MatchForceSetpoint => pred.mean[i] + fr[i],
@@ -771,7 +807,11 @@ impl Planner {
                 if fresh {
                     break;
                 }
-                let pose = if k == 0 { self.x0.pose } else { self.states[md * h + k - 1].pose };
+                let pose = if k == 0 {
+                    self.x0.pose
+                } else {
+                    self.states[md * h + k - 1].pose
+                };
                 let idx = md * (h + 1) + k;
                 let mut p = self.preds[idx];
                 self.model.predict(md, &pose[..n], &mut p);
@@ -1070,7 +1110,10 @@ impl Planner {
         }
         for sgm in 0..self.segs {
             for i in 0..n {
-                for (j, q) in [(self.mass_col(sgm, i), w.mass_change), (self.damping_col(sgm, i), w.damping_change)] {
+                for (j, q) in [
+                    (self.mass_col(sgm, i), w.mass_change),
+                    (self.damping_col(sgm, i), w.damping_change),
+                ] {
                     qp.p[j * ld + j] += 2.0 * q;
                     qp.q[j] += 2.0 * q * self.z[j];
                 }
@@ -1211,7 +1254,13 @@ impl Planner {
                         self.scatter_impedance(&mut row, kc, i, -dh_dm, -dh_dd);
                         // Lagrangian curvature of the row over (M_i, D_i) with the last QP's multiplier: the
                         // constraint is curved in the impedance, and Gauss-Newton alone overshoots along it.
-                        let lam = self.sol.lambda.get(rix).copied().unwrap_or(0.0).clamp(0.0, self.s.well_damped.penalty);
+                        let lam = self
+                            .sol
+                            .lambda
+                            .get(rix)
+                            .copied()
+                            .unwrap_or(0.0)
+                            .clamp(0.0, self.s.well_damped.penalty);
                         if lam > 0.0 && self.s.impedance_schedule == ImpedanceSchedule::Held {
                             let c_dd = 2.0 * z2 * mm * ke / (dd * dd * dd);
                             let c_md = -z2 * ke / (dd * dd);
@@ -1243,7 +1292,11 @@ impl Planner {
                             arow.fill(0.0);
                             let sign = if upper { 1.0 } else { -1.0 };
                             for sgm in 0..=k {
-                                let col = if is_mass { self.mass_col(sgm, i) } else { self.damping_col(sgm, i) };
+                                let col = if is_mass {
+                                    self.mass_col(sgm, i)
+                                } else {
+                                    self.damping_col(sgm, i)
+                                };
                                 arow[col] = sign;
                             }
                             qp.b[rix] = if upper { hi - cur } else { cur - lo };
@@ -1521,7 +1574,9 @@ impl Planner {
         Linearisation {
             gradient: (0..nz).map(|a| self.qp.q[a] / self.scale[a]).collect(),
             hessian: hess,
-            rows: (0..m).map(|j| (0..nz).map(|a| self.qp.a[j * ld + a] / self.scale[a]).collect()).collect(),
+            rows: (0..m)
+                .map(|j| (0..nz).map(|a| self.qp.a[j * ld + a] / self.scale[a]).collect())
+                .collect(),
             rhs: self.qp.b[..m].to_vec(),
         }
     }
@@ -1536,7 +1591,8 @@ impl Planner {
         let mut p = ForcePrediction::zeros(n, n);
         if self.s.chance.enabled {
             for md in 0..self.modes {
-                self.model.predict(md, &self.state_ref(&st, md, h).pose[..n], &mut p);
+                self.model
+                    .predict(md, &self.state_ref(&st, md, h).pose[..n], &mut p);
                 for i in 0..n {
                     if self.s.chance.axes[i] {
                         out.push(self.chance_value(&p, i));
@@ -1547,7 +1603,8 @@ impl Planner {
         if self.s.well_damped.enabled {
             for md in 0..self.modes {
                 for k in 1..=h {
-                    self.model.predict(md, &self.state_ref(&st, md, k).pose[..n], &mut p);
+                    self.model
+                        .predict(md, &self.state_ref(&st, md, k).pose[..n], &mut p);
                     let adm = self.impedance_at(z, k.min(h - 1));
                     for i in 0..n {
                         if self.s.well_damped.axes[i] {
@@ -1595,11 +1652,18 @@ fn arm_point(arm: &comanip_models::HumanArm, hand: &[f64; 3]) -> ([f64; 4], [[f6
     let (q, clamped) = arm.inverse_kinematics_clamped(hand);
     let mut jp = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
     if clamped {
-        let d = [hand[0] - arm.shoulder[0], hand[1] - arm.shoulder[1], hand[2] - arm.shoulder[2]];
+        let d = [
+            hand[0] - arm.shoulder[0],
+            hand[1] - arm.shoulder[1],
+            hand[2] - arm.shoulder[2],
+        ];
         let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         if r > 1e-9 {
             let p = arm.forward_kinematics(&q);
-            let rc = ((p[0] - arm.shoulder[0]).powi(2) + (p[1] - arm.shoulder[1]).powi(2) + (p[2] - arm.shoulder[2]).powi(2)).sqrt();
+            let rc = ((p[0] - arm.shoulder[0]).powi(2)
+                + (p[1] - arm.shoulder[1]).powi(2)
+                + (p[2] - arm.shoulder[2]).powi(2))
+            .sqrt();
             let u = [d[0] / r, d[1] / r, d[2] / r];
             for a in 0..3 {
                 for b in 0..3 {
@@ -1649,7 +1713,13 @@ fn psd2(a: f64, b: f64, c: f64) -> [f64; 3] {
         return [0.0; 3];
     }
     // Keep the positive eigenpair: v = (b, l1 - a) normalised (or the axis when b = 0).
-    let (vx, vy) = if b.abs() > 1e-300 { (b, l1 - a) } else if a >= c { (1.0, 0.0) } else { (0.0, 1.0) };
+    let (vx, vy) = if b.abs() > 1e-300 {
+        (b, l1 - a)
+    } else if a >= c {
+        (1.0, 0.0)
+    } else {
+        (0.0, 1.0)
+    };
     let nn = vx * vx + vy * vy;
     [l1 * vx * vx / nn, l1 * vx * vy / nn, l1 * vy * vy / nn]
 }
@@ -1694,4 +1764,3 @@ fn add_flat(s: &mut StochasticState, d: &[f64], n: usize) {
         s.covariance[i].vel += d[2 * n + 3 * i + 2];
     }
 }
-

@@ -123,7 +123,9 @@ impl ProblemFile {
     pub fn planner_model(&self, base_dir: Option<&Path>) -> Result<PlannerModel, ProblemError> {
         Ok(match &self.model {
             ModelSpec::Analytic { modes } => PlannerModel::Analytic(modes.clone()),
-            ModelSpec::GpInline { model_set } => PlannerModel::Gp(ModelSet::from_json(&model_set.to_string())?),
+            ModelSpec::GpInline { model_set } => {
+                PlannerModel::Gp(ModelSet::from_json(&model_set.to_string())?)
+            }
             ModelSpec::GpFile { path } => {
                 let p = base_dir.map_or_else(|| Path::new(path).to_path_buf(), |b| b.join(path));
                 PlannerModel::Gp(ModelSet::load(&p)?)
@@ -258,7 +260,10 @@ pub fn builtin_problem(horizon: usize, dt: f64, use_gp: bool) -> Result<ProblemF
         }
     } else {
         ModelSpec::Analytic {
-            modes: vec![builtin_analytic_mode("goal_a", 0.50), builtin_analytic_mode("goal_b", 0.40)],
+            modes: vec![
+                builtin_analytic_mode("goal_a", 0.50),
+                builtin_analytic_mode("goal_b", 0.40),
+            ],
         }
     };
     Ok(ProblemFile {
@@ -305,7 +310,9 @@ pub fn run_replay(
 ) -> Result<ReplaySummary, ProblemError> {
     let dim = settings.dim;
     if problem.initial_mass.len() != dim || problem.initial_damping.len() != dim {
-        return Err(ProblemError::Invalid(format!("initial_mass/initial_damping need {dim} entries")));
+        return Err(ProblemError::Invalid(format!(
+            "initial_mass/initial_damping need {dim} entries"
+        )));
     }
     let modes = model.modes();
     let mut planner = Planner::new(model, settings)?;
@@ -326,7 +333,10 @@ pub fn run_replay(
     for (i, rec) in problem.replay.iter().enumerate() {
         // A replay recorded with more modes than the model in use keeps the leading modes' belief.
         if rec.belief.len() < modes {
-            return Err(ProblemError::Invalid(format!("replay[{i}].belief has {} entries, need {modes}", rec.belief.len())));
+            return Err(ProblemError::Invalid(format!(
+                "replay[{i}].belief has {} entries, need {modes}",
+                rec.belief.len()
+            )));
         }
         belief.copy_from_slice(&rec.belief[..modes]);
         if belief.iter().sum::<f64>() <= 0.0 {

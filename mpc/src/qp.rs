@@ -11,11 +11,13 @@
 //! the soft rows' slacks, so each iteration factors one `n x n` matrix `P + D + A^T W A` (n = number of condensed
 //! inputs: 21 at horizon 5, 66 at horizon 20); all its storage is allocated once. [`solve_clarabel`] hands the
 //! same QP to Clarabel (a checked reference path; it allocates per solve).
+// Index loops mirror the matrix formulas (rows, columns, steps); iterator chains would hide them.
+#![allow(clippy::needless_range_loop)]
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
 /// A dense QP of the form in the module docs. Matrices are row-major; `p` is the full symmetric matrix.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct DenseQp {
     /// Number of primal variables in use.
     pub n: usize,
@@ -37,23 +39,6 @@ pub struct DenseQp {
     pub b: Vec<f64>,
     /// L1 penalty per row (> 0 soft, 0 hard).
     pub penalty: Vec<f64>,
-}
-
-impl Default for DenseQp {
-    fn default() -> Self {
-        Self {
-            n: 0,
-            m: 0,
-            ld: 0,
-            p: Vec::new(),
-            q: Vec::new(),
-            lb: Vec::new(),
-            ub: Vec::new(),
-            a: Vec::new(),
-            b: Vec::new(),
-            penalty: Vec::new(),
-        }
-    }
 }
 
 impl DenseQp {
@@ -331,7 +316,11 @@ impl DenseIpm {
                 }
             }
             if !cholesky(&mut self.kkt, n, ld) {
-                sol.status = if acceptable { QpStatus::IterationLimit } else { QpStatus::Failed };
+                sol.status = if acceptable {
+                    QpStatus::IterationLimit
+                } else {
+                    QpStatus::Failed
+                };
                 return;
             }
             // Predictor (tau = 0), then corrector with the Mehrotra centring.
@@ -348,11 +337,21 @@ impl DenseIpm {
                 for j in 0..m {
                     let soft = qp.penalty[j] > 0.0;
                     let rr = self.ax[j] - sig[j] + self.s[j] - qp.b[j];
-                    let rcr = rc(self.s[j], lam[j], self.aff_get(off_r + j, 0), self.aff_get(off_r + j, 1));
+                    let rcr = rc(
+                        self.s[j],
+                        lam[j],
+                        self.aff_get(off_r + j, 0),
+                        self.aff_get(off_r + j, 1),
+                    );
                     let mut beta = rr - rcr / lam[j];
                     if soft {
                         let rsig = qp.penalty[j] - lam[j] - self.zs[j];
-                        let rcs = rc(sig[j], self.zs[j], self.aff_get(off_s + j, 0), self.aff_get(off_s + j, 1));
+                        let rcs = rc(
+                            sig[j],
+                            self.zs[j],
+                            self.aff_get(off_s + j, 0),
+                            self.aff_get(off_s + j, 1),
+                        );
                         let e = sig[j] / self.zs[j];
                         let psi = -rsig - rcs / sig[j];
                         beta -= e * psi;
@@ -382,13 +381,23 @@ impl DenseIpm {
                     }
                     let dl = self.omega[j] * (adx + self.beta[j]);
                     self.dl[j] = dl;
-                    let rcr = rc(self.s[j], lam[j], self.aff_get(off_r + j, 0), self.aff_get(off_r + j, 1));
+                    let rcr = rc(
+                        self.s[j],
+                        lam[j],
+                        self.aff_get(off_r + j, 0),
+                        self.aff_get(off_r + j, 1),
+                    );
                     self.ds[j] = (-rcr - self.s[j] * dl) / lam[j];
                     if soft {
                         let e = sig[j] / self.zs[j];
                         let dsig = e * (dl + self.dzs[j]);
                         self.dsig[j] = dsig;
-                        let rcs = rc(sig[j], self.zs[j], self.aff_get(off_s + j, 0), self.aff_get(off_s + j, 1));
+                        let rcs = rc(
+                            sig[j],
+                            self.zs[j],
+                            self.aff_get(off_s + j, 0),
+                            self.aff_get(off_s + j, 1),
+                        );
                         self.dzs[j] = (-rcs - self.zs[j] * dsig) / sig[j];
                     } else {
                         self.dsig[j] = 0.0;
@@ -431,7 +440,8 @@ impl DenseIpm {
                     for i in 0..n {
                         let sl = x[i] - qp.lb[i] + alpha_aff * self.dx[i];
                         let su = qp.ub[i] - x[i] - alpha_aff * self.dx[i];
-                        mu_aff += sl * (zl[i] + alpha_aff * self.dzl[i]) + su * (zu[i] + alpha_aff * self.dzu[i]);
+                        mu_aff +=
+                            sl * (zl[i] + alpha_aff * self.dzl[i]) + su * (zu[i] + alpha_aff * self.dzu[i]);
                         self.aff_set(off_l + i, self.dx[i], self.dzl[i]);
                         self.aff_set(off_u + i, -self.dx[i], self.dzu[i]);
                     }
@@ -622,7 +632,9 @@ pub fn solve_clarabel(qp: &DenseQp, sol: &mut QpSolution, tolerance: f64, max_it
     sol.iterations = s.iterations as usize;
     sol.status = match s.status {
         SolverStatus::Solved => QpStatus::Solved,
-        SolverStatus::AlmostSolved | SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::IterationLimit,
+        SolverStatus::AlmostSolved | SolverStatus::MaxIterations | SolverStatus::MaxTime => {
+            QpStatus::IterationLimit
+        }
         _ => QpStatus::Failed,
     };
     if s.x.iter().any(|v| !v.is_finite()) {

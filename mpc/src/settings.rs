@@ -364,7 +364,13 @@ impl Check {
             })
         }
     }
-    fn axes(&self, field: &str, v: &[f64], ok: impl Fn(f64) -> bool, range: &'static str) -> Result<(), SettingsError> {
+    fn axes(
+        &self,
+        field: &str,
+        v: &[f64],
+        ok: impl Fn(f64) -> bool,
+        range: &'static str,
+    ) -> Result<(), SettingsError> {
         self.len(field, v)?;
         for (i, &x) in v.iter().enumerate() {
             self.range(&format!("{field}[{i}]"), x, ok(x), range)?;
@@ -385,16 +391,46 @@ impl PlannerSettings {
             });
         }
         let c = Check { dim };
-        c.range("horizon", self.horizon as f64, (1..=100).contains(&self.horizon), "1..=100")?;
+        c.range(
+            "horizon",
+            self.horizon as f64,
+            (1..=100).contains(&self.horizon),
+            "1..=100",
+        )?;
         c.range("dt", self.dt, self.dt > 0.0 && self.dt <= 1.0, "(0, 1] s")?;
         let b = &self.bounds;
         c.axes("bounds.force_reference", &b.force_reference, |x| x > 0.0, "> 0 N")?;
         c.range("bounds.mass_min", b.mass_min, b.mass_min > 0.0, "> 0 kg")?;
-        c.range("bounds.mass_max", b.mass_max, b.mass_max > b.mass_min, "> mass_min")?;
-        c.range("bounds.damping_min", b.damping_min, b.damping_min > 0.0, "> 0 Ns/m")?;
-        c.range("bounds.damping_max", b.damping_max, b.damping_max > b.damping_min, "> damping_min")?;
-        c.range("bounds.mass_rate", b.mass_rate, b.mass_rate >= 0.0, ">= 0 kg per step")?;
-        c.range("bounds.damping_rate", b.damping_rate, b.damping_rate >= 0.0, ">= 0 Ns/m per step")?;
+        c.range(
+            "bounds.mass_max",
+            b.mass_max,
+            b.mass_max > b.mass_min,
+            "> mass_min",
+        )?;
+        c.range(
+            "bounds.damping_min",
+            b.damping_min,
+            b.damping_min > 0.0,
+            "> 0 Ns/m",
+        )?;
+        c.range(
+            "bounds.damping_max",
+            b.damping_max,
+            b.damping_max > b.damping_min,
+            "> damping_min",
+        )?;
+        c.range(
+            "bounds.mass_rate",
+            b.mass_rate,
+            b.mass_rate >= 0.0,
+            ">= 0 kg per step",
+        )?;
+        c.range(
+            "bounds.damping_rate",
+            b.damping_rate,
+            b.damping_rate >= 0.0,
+            ">= 0 Ns/m per step",
+        )?;
         let w = &self.costs;
         let nn = |x: f64| x >= 0.0;
         c.axes("costs.velocity", &w.velocity, nn, ">= 0")?;
@@ -409,23 +445,46 @@ impl PlannerSettings {
             c.nonneg(&format!("costs.joint_torque.weights[{i}]"), q)?;
         }
         let arm = &w.joint_torque.arm;
-        c.range("costs.joint_torque.arm.upper_arm", arm.upper_arm, arm.upper_arm > 0.0, "> 0 m")?;
-        c.range("costs.joint_torque.arm.forearm", arm.forearm, arm.forearm > 0.0, "> 0 m")?;
+        c.range(
+            "costs.joint_torque.arm.upper_arm",
+            arm.upper_arm,
+            arm.upper_arm > 0.0,
+            "> 0 m",
+        )?;
+        c.range(
+            "costs.joint_torque.arm.forearm",
+            arm.forearm,
+            arm.forearm > 0.0,
+            "> 0 m",
+        )?;
         for (i, &s) in arm.shoulder.iter().enumerate() {
-            c.range(&format!("costs.joint_torque.arm.shoulder[{i}]"), s, true, "finite")?;
+            c.range(
+                &format!("costs.joint_torque.arm.shoulder[{i}]"),
+                s,
+                true,
+                "finite",
+            )?;
         }
         let d = &w.disturbance;
         c.axes("costs.disturbance.weight", &d.weight, nn, ">= 0")?;
-        c.range("costs.disturbance.model.cutoff", d.model.cutoff, d.model.cutoff > 0.0, "> 0 rad/s")?;
+        c.range(
+            "costs.disturbance.model.cutoff",
+            d.model.cutoff,
+            d.model.cutoff > 0.0,
+            "> 0 rad/s",
+        )?;
         c.range("costs.disturbance.model.alpha", d.model.alpha, true, "finite")?;
         let ch = &self.chance;
         c.len("chance.axes", &ch.axes)?;
         c.axes("chance.bound", &ch.bound, |_| true, "finite N")?;
         c.range("chance.penalty", ch.penalty, ch.penalty > 0.0, "> 0")?;
         match ch.quantile {
-            ChanceQuantile::Gaussian { epsilon } => {
-                c.range("chance.quantile.epsilon", epsilon, epsilon > 0.0 && epsilon < 1.0, "(0, 1)")?
-            }
+            ChanceQuantile::Gaussian { epsilon } => c.range(
+                "chance.quantile.epsilon",
+                epsilon,
+                epsilon > 0.0 && epsilon < 1.0,
+                "(0, 1)",
+            )?,
             ChanceQuantile::AuthorsErfinv { p } => {
                 c.range("chance.quantile.p", p, p > -1.0 && p < 1.0, "(-1, 1)")?
             }
@@ -441,14 +500,24 @@ impl PlannerSettings {
             (1..=1000).contains(&s.max_iterations),
             "1..=1000",
         )?;
-        c.range("solver.tolerance", s.tolerance, s.tolerance > 0.0 && s.tolerance < 1.0, "(0, 1)")?;
+        c.range(
+            "solver.tolerance",
+            s.tolerance,
+            s.tolerance > 0.0 && s.tolerance < 1.0,
+            "(0, 1)",
+        )?;
         c.range(
             "solver.qp_max_iterations",
             s.qp_max_iterations as f64,
             (5..=1000).contains(&s.qp_max_iterations),
             "5..=1000",
         )?;
-        c.range("solver.regularisation", s.regularisation, s.regularisation >= 0.0, ">= 0")?;
+        c.range(
+            "solver.regularisation",
+            s.regularisation,
+            s.regularisation >= 0.0,
+            ">= 0",
+        )?;
         Ok(())
     }
 }

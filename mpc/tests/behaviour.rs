@@ -2,15 +2,23 @@
 use comanip_models::contact_stiffness;
 use comanip_models::{ForceModel, ForcePrediction};
 use comanip_mpc::{
-    AnalyticModel, Plan, Planner, PlannerInput, PlannerModel, PlannerSettings, SolveStatus, builtin_analytic_mode,
-    builtin_problem,
+    AnalyticModel, Plan, Planner, PlannerInput, PlannerModel, PlannerSettings, SolveStatus,
+    builtin_analytic_mode, builtin_problem,
 };
 
 /// Repeated solves from a state, feeding back the first-step impedance (as the robot would), until it settles.
 fn settle(p: &mut Planner, x: [f64; 3], v: [f64; 3], belief: &[f64], m0: f64, d0: f64, calls: usize) -> Plan {
     let (mut m, mut d) = ([m0; 3], [d0; 3]);
     for _ in 0..calls {
-        let plan = p.solve(&PlannerInput { pose: &x, velocity: &v, belief, mass: &m, damping: &d }).expect("solve");
+        let plan = p
+            .solve(&PlannerInput {
+                pose: &x,
+                velocity: &v,
+                belief,
+                mass: &m,
+                damping: &d,
+            })
+            .expect("solve");
         m.copy_from_slice(plan.mass_at(0));
         d.copy_from_slice(plan.damping_at(0));
     }
@@ -35,7 +43,15 @@ fn higher_force_variance_on_an_axis_lowers_its_damping() {
         s.costs.covariance_position = vec![1e4; 3];
         s.costs.covariance_velocity = vec![1e2; 3];
         let mut p = Planner::new(PlannerModel::Analytic(vec![m]), s).expect("planner");
-        let plan = settle(&mut p, [0.5, 0.0, 0.3], [0.05, 0.05, 0.0], &[1.0], 10.0, 1000.0, 40);
+        let plan = settle(
+            &mut p,
+            [0.5, 0.0, 0.3],
+            [0.05, 0.05, 0.0],
+            &[1.0],
+            10.0,
+            1000.0,
+            40,
+        );
         assert_eq!(plan.status, SolveStatus::Converged);
         let d = plan.damping_at(0);
         [d[0], d[1], d[2]]
@@ -44,8 +60,18 @@ fn higher_force_variance_on_an_axis_lowers_its_damping() {
     let x_var = run([25.0, 1.0, 1.0]);
     let y_var = run([1.0, 25.0, 1.0]);
     println!("damping: control {control:?}, variance on x {x_var:?}, variance on y {y_var:?}");
-    assert!(x_var[0] < control[0] - 50.0, "x: {} vs control {}", x_var[0], control[0]);
-    assert!(y_var[1] < control[1] - 50.0, "y: {} vs control {}", y_var[1], control[1]);
+    assert!(
+        x_var[0] < control[0] - 50.0,
+        "x: {} vs control {}",
+        x_var[0],
+        control[0]
+    );
+    assert!(
+        y_var[1] < control[1] - 50.0,
+        "y: {} vs control {}",
+        y_var[1],
+        control[1]
+    );
     assert!(x_var[0] < x_var[1] && y_var[1] < y_var[0]);
 }
 
@@ -60,15 +86,30 @@ fn well_damped_raises_damping_before_contact() {
     let zeta = s.well_damped.zeta;
     let mut off = prob.settings.clone();
     off.well_damped.enabled = false;
-    let mut planners = [Planner::new(model.clone(), s).expect("planner"), Planner::new(model.clone(), off).expect("planner")];
-    let mut state = [(prob.initial_mass.clone(), prob.initial_damping.clone()), (prob.initial_mass.clone(), prob.initial_damping.clone())];
+    let mut planners = [
+        Planner::new(model.clone(), s).expect("planner"),
+        Planner::new(model.clone(), off).expect("planner"),
+    ];
+    let mut state = [
+        (prob.initial_mass.clone(), prob.initial_damping.clone()),
+        (prob.initial_mass.clone(), prob.initial_damping.clone()),
+    ];
     let mut pred = ForcePrediction::zeros(3, 3);
     let surface = -0.34;
     let mut at_contact = None;
     for rec in &prob.replay {
         for (j, p) in planners.iter_mut().enumerate() {
             let (m, d) = &mut state[j];
-            let plan = p.solve(&PlannerInput { pose: &rec.pose, velocity: &rec.velocity, belief: &[1.0], mass: m, damping: d }).expect("solve").clone();
+            let plan = p
+                .solve(&PlannerInput {
+                    pose: &rec.pose,
+                    velocity: &rec.velocity,
+                    belief: &[1.0],
+                    mass: m,
+                    damping: d,
+                })
+                .expect("solve")
+                .clone();
             m.copy_from_slice(plan.mass_at(0));
             d.copy_from_slice(plan.damping_at(0));
             if j == 0 {
@@ -82,13 +123,22 @@ fn well_damped_raises_damping_before_contact() {
                     let ke = (contact_stiffness(&pred, 2).powi(2) + 1e4).sqrt() - 100.0;
                     let kc = k.min(plan.horizon - 1);
                     let need = 2.0 * zeta * (plan.mass_at(kc)[2] * ke).sqrt();
-                    assert!(plan.damping_at(kc)[2] >= need - 1e-3, "step {k}: D {} < {need}", plan.damping_at(kc)[2]);
+                    assert!(
+                        plan.damping_at(kc)[2] >= need - 1e-3,
+                        "step {k}: D {} < {need}",
+                        plan.damping_at(kc)[2]
+                    );
                 }
             }
         }
         if at_contact.is_none() && rec.pose[2] < surface {
             builtin_analytic_mode("a", 0.50).predict_into(&rec.pose, &mut pred);
-            at_contact = Some((state[0].1[2], state[1].1[2], state[0].0[2], contact_stiffness(&pred, 2)));
+            at_contact = Some((
+                state[0].1[2],
+                state[1].1[2],
+                state[0].0[2],
+                contact_stiffness(&pred, 2),
+            ));
         }
     }
     let (d_on, d_off, m_on, ke) = at_contact.expect("the replay reaches the surface");
@@ -127,7 +177,12 @@ fn chance_constraint_lowers_the_terminal_force_with_variance() {
         let st = plan.predicted_state(0, plan.horizon);
         let mut pred = ForcePrediction::zeros(3, 3);
         m.predict_into(&st.pose[..3], &mut pred);
-        (pred.mean[2], 11.8 - kappa * pred.variance[2].sqrt(), pred.variance[2], plan.status)
+        (
+            pred.mean[2],
+            11.8 - kappa * pred.variance[2].sqrt(),
+            pred.variance[2],
+            plan.status,
+        )
     };
     let (f_free, _, _, _) = terminal_force(20.0, false);
     let (f_hi, limit_hi, var_hi, st_hi) = terminal_force(20.0, true);
@@ -135,7 +190,10 @@ fn chance_constraint_lowers_the_terminal_force_with_variance() {
     println!(
         "terminal force: unconstrained {f_free:.2} N; constrained high variance {f_hi:.2} N (limit {limit_hi:.2}, var {var_hi:.1}, {st_hi:?}); low variance {f_lo:.2} N (limit {limit_lo:.2}, {st_lo:?})"
     );
-    assert!(f_free > limit_hi + 1.0, "the test needs an active constraint: {f_free}");
+    assert!(
+        f_free > limit_hi + 1.0,
+        "the test needs an active constraint: {f_free}"
+    );
     assert!(f_hi <= limit_hi + 1e-6, "{f_hi} > {limit_hi}");
     assert!(f_hi < f_lo - 1.0);
     assert!(f_lo <= limit_lo + 1e-6);
@@ -149,8 +207,19 @@ fn disturbance_cost_raises_the_mass() {
         let mut s = PlannerSettings::default();
         s.costs.disturbance.enabled = on;
         s.costs.disturbance.model.alpha = 10.0;
-        let mut p = Planner::new(PlannerModel::Analytic(vec![builtin_analytic_mode("a", 0.50)]), s).expect("planner");
-        settle(&mut p, [0.46, 0.0, -0.30], [0.02, 0.0, 0.0], &[1.0], 10.0, 800.0, 30).mass_at(0).to_vec()
+        let mut p =
+            Planner::new(PlannerModel::Analytic(vec![builtin_analytic_mode("a", 0.50)]), s).expect("planner");
+        settle(
+            &mut p,
+            [0.46, 0.0, -0.30],
+            [0.02, 0.0, 0.0],
+            &[1.0],
+            10.0,
+            800.0,
+            30,
+        )
+        .mass_at(0)
+        .to_vec()
     };
     let (off, on) = (settled_mass(false), settled_mass(true));
     println!("mass without disturbance cost {off:?}, with {on:?}");
@@ -163,7 +232,10 @@ fn disturbance_cost_raises_the_mass() {
 /// predicted motion towards its goal is faster than with an undecided belief.
 #[test]
 fn two_modes_plan_towards_the_believed_goal() {
-    let model = PlannerModel::Analytic(vec![builtin_analytic_mode("a", 0.50), builtin_analytic_mode("b", 0.40)]);
+    let model = PlannerModel::Analytic(vec![
+        builtin_analytic_mode("a", 0.50),
+        builtin_analytic_mode("b", 0.40),
+    ]);
     let mut out = Vec::new();
     for belief in [[0.9, 0.1], [0.1, 0.9], [0.5, 0.5]] {
         let mut p = Planner::new(model.clone(), PlannerSettings::default()).expect("planner");
@@ -175,7 +247,13 @@ fn two_modes_plan_towards_the_believed_goal() {
     println!("(f_r,x, dx of mode a, dx of mode b) for beliefs a, b, even: {out:?}");
     // f_r > 0 pushes the tool towards -x (eq. 4: the admittance is driven by f - f_r).
     assert!(out[0].0 < -1.0 && out[1].0 > 1.0 && out[2].0.abs() < 0.1);
-    assert!(out[0].1 > out[2].1 + 1e-4, "mode a moves further towards 0.50 when believed");
-    assert!(out[1].2 < out[2].2 - 1e-4, "mode b moves further towards 0.40 when believed");
+    assert!(
+        out[0].1 > out[2].1 + 1e-4,
+        "mode a moves further towards 0.50 when believed"
+    );
+    assert!(
+        out[1].2 < out[2].2 - 1e-4,
+        "mode b moves further towards 0.40 when believed"
+    );
     assert!(out[0].1 > 0.0 && out[1].2 < 0.0);
 }

@@ -4,16 +4,31 @@ use comanip_mpc::{
 };
 
 fn model() -> PlannerModel {
-    PlannerModel::Analytic(vec![builtin_analytic_mode("a", 0.50), builtin_analytic_mode("b", 0.40)])
+    PlannerModel::Analytic(vec![
+        builtin_analytic_mode("a", 0.50),
+        builtin_analytic_mode("b", 0.40),
+    ])
 }
 
-fn input() -> ([f64; 3], [f64; 3], [f64; 2], [f64; 3], [f64; 3]) {
+/// Pose, velocity, belief, mass, damping.
+type Input = ([f64; 3], [f64; 3], [f64; 2], [f64; 3], [f64; 3]);
+
+fn input() -> Input {
     // Near the surface (z = -0.34) and inside the variance bump, moving down.
-    ([0.46, 0.004, -0.3385], [0.02, -0.01, -0.05], [0.7, 0.3], [9.0, 11.0, 10.0], [700.0, 900.0, 1100.0])
+    (
+        [0.46, 0.004, -0.3385],
+        [0.02, -0.01, -0.05],
+        [0.7, 0.3],
+        [9.0, 11.0, 10.0],
+        [700.0, 900.0, 1100.0],
+    )
 }
 
 fn all_terms(schedule: ImpedanceSchedule, force_cost: ForceCost) -> PlannerSettings {
-    let mut s = PlannerSettings { horizon: 4, ..PlannerSettings::default() };
+    let mut s = PlannerSettings {
+        horizon: 4,
+        ..PlannerSettings::default()
+    };
     s.impedance_schedule = schedule;
     s.costs.force_cost = force_cost;
     s.costs.force_variance = vec![0.05, 0.1, 0.2];
@@ -28,7 +43,14 @@ fn all_terms(schedule: ImpedanceSchedule, force_cost: ForceCost) -> PlannerSetti
 fn prepared(settings: PlannerSettings) -> (Planner, Vec<f64>) {
     let mut p = Planner::new(model(), settings).expect("planner");
     let (x, v, b, m, d) = input();
-    p.solve(&PlannerInput { pose: &x, velocity: &v, belief: &b, mass: &m, damping: &d }).expect("solve");
+    p.solve(&PlannerInput {
+        pose: &x,
+        velocity: &v,
+        belief: &b,
+        mass: &m,
+        damping: &d,
+    })
+    .expect("solve");
     // A point with every input non-zero and inside the bounds.
     let mut z = p.decision().to_vec();
     let bounds = p.decision_bounds();
@@ -44,7 +66,13 @@ fn check_gradient(settings: PlannerSettings) {
     let (mut p, z) = prepared(settings);
     let lin = p.linearisation_at(&z);
     for j in 0..z.len() {
-        let h = if j < 3 * p.settings().horizon { 1e-4 } else if lin.gradient.len() - j <= z.len() / 2 { 1e-3 } else { 1e-5 };
+        let h = if j < 3 * p.settings().horizon {
+            1e-4
+        } else if lin.gradient.len() - j <= z.len() / 2 {
+            1e-3
+        } else {
+            1e-5
+        };
         let mut zp = z.clone();
         zp[j] += h;
         let mut zm = z.clone();
@@ -65,14 +93,20 @@ fn cost_gradient_matches_finite_differences_held() {
 
 #[test]
 fn cost_gradient_matches_finite_differences_per_step_match_force() {
-    check_gradient(all_terms(ImpedanceSchedule::PerStep, ForceCost::MatchForceSetpoint));
+    check_gradient(all_terms(
+        ImpedanceSchedule::PerStep,
+        ForceCost::MatchForceSetpoint,
+    ));
 }
 
 #[test]
 fn gauss_newton_hessian_is_exact_for_least_squares_terms() {
     // With a linear force field (springs, no contact) the velocity and the mean force are affine in the force
     // reference: the Gauss-Newton Hessian's force-reference block is then the exact Hessian.
-    let mut s = PlannerSettings { horizon: 3, ..PlannerSettings::default() };
+    let mut s = PlannerSettings {
+        horizon: 3,
+        ..PlannerSettings::default()
+    };
     s.costs.covariance_position = vec![0.0; 3];
     s.costs.covariance_velocity = vec![0.0; 3];
     let mut lin_model = comanip_mpc::AnalyticModel::free("spring", 3);
@@ -80,8 +114,20 @@ fn gauss_newton_hessian_is_exact_for_least_squares_terms() {
     lin_model.goal = vec![0.5, 0.0, -0.3];
     let mut p = Planner::new(PlannerModel::Analytic(vec![lin_model]), s).expect("planner");
     let (x, v, _, m, d) = input();
-    p.solve(&PlannerInput { pose: &x, velocity: &v, belief: &[1.0], mass: &m, damping: &d }).expect("solve");
-    let z: Vec<f64> = p.decision().iter().enumerate().map(|(j, v)| v + 0.5 * ((j % 5) as f64 - 2.0)).collect();
+    p.solve(&PlannerInput {
+        pose: &x,
+        velocity: &v,
+        belief: &[1.0],
+        mass: &m,
+        damping: &d,
+    })
+    .expect("solve");
+    let z: Vec<f64> = p
+        .decision()
+        .iter()
+        .enumerate()
+        .map(|(j, v)| v + 0.5 * ((j % 5) as f64 - 2.0))
+        .collect();
     let lin = p.linearisation_at(&z);
     let nz = z.len();
     let h = 1e-3;
@@ -95,7 +141,10 @@ fn gauss_newton_hessian_is_exact_for_least_squares_terms() {
         for b in 0..9 {
             let fd = (gp[b] - gm[b]) / (2.0 * h);
             let an = lin.hessian[a * nz + b];
-            assert!((fd - an).abs() <= 1e-3 * (1e-6 + an.abs()), "H[{a}][{b}] fd {fd} an {an}");
+            assert!(
+                (fd - an).abs() <= 1e-3 * (1e-6 + an.abs()),
+                "H[{a}][{b}] fd {fd} an {an}"
+            );
         }
     }
 }
@@ -114,10 +163,18 @@ fn constraint_rows_match_finite_differences() {
         assert_eq!(c0.len(), lin.rows.len());
         assert!(!c0.is_empty());
         for (j, c) in c0.iter().enumerate() {
-            assert!((lin.rhs[j] + c).abs() <= 1e-9 * (1.0 + c.abs()), "rhs[{j}] {} vs -{c}", lin.rhs[j]);
+            assert!(
+                (lin.rhs[j] + c).abs() <= 1e-9 * (1.0 + c.abs()),
+                "rhs[{j}] {} vs -{c}",
+                lin.rhs[j]
+            );
         }
         for k in 0..z.len() {
-            let h = if k < 3 * p.settings().horizon { 1e-4 } else { 1e-4 * (1.0 + z[k].abs()) };
+            let h = if k < 3 * p.settings().horizon {
+                1e-4
+            } else {
+                1e-4 * (1.0 + z[k].abs())
+            };
             let mut zp = z.clone();
             zp[k] += h;
             let mut zm = z.clone();

@@ -4,8 +4,8 @@ use std::sync::Arc;
 
 use comanip_models::{ForceModel, ForcePrediction};
 use comanip_mpc::{
-    Plan, Planner, PlannerInput, PlannerModel, PlannerSettings, QpBackend, SettingsError, SolveMode, SolveStatus,
-    builtin_analytic_mode, builtin_problem, read_problem, run_replay, write_problem,
+    Plan, Planner, PlannerInput, PlannerModel, PlannerSettings, QpBackend, SettingsError, SolveMode,
+    SolveStatus, builtin_analytic_mode, builtin_problem, read_problem, run_replay, write_problem,
 };
 
 fn one_mode() -> PlannerModel {
@@ -14,9 +14,15 @@ fn one_mode() -> PlannerModel {
 
 fn solve(p: &mut Planner, x: [f64; 3], v: [f64; 3], m: f64, d: f64) -> Plan {
     let belief = vec![1.0 / p.modes() as f64; p.modes()];
-    p.solve(&PlannerInput { pose: &x, velocity: &v, belief: &belief, mass: &[m; 3], damping: &[d; 3] })
-        .expect("solve")
-        .clone()
+    p.solve(&PlannerInput {
+        pose: &x,
+        velocity: &v,
+        belief: &belief,
+        mass: &[m; 3],
+        damping: &[d; 3],
+    })
+    .expect("solve")
+    .clone()
 }
 
 const NEAR: [f64; 3] = [0.46, 0.004, -0.336];
@@ -31,12 +37,24 @@ fn projected_gradient(p: &mut Planner) -> f64 {
     let nimp = (z.len() - h3) / 2;
     let mut worst = 0.0f64;
     for j in 0..z.len() {
-        let scale = if j < h3 { 10.0 } else if j < h3 + nimp { 1.0 } else { 100.0 };
+        let scale = if j < h3 {
+            10.0
+        } else if j < h3 + nimp {
+            1.0
+        } else {
+            100.0
+        };
         let gs = g[j] * scale;
         let (lo, hi) = bounds[j];
         // The interior point stops within about 1e-6 (scaled) of an active bound.
         let tol = 1e-5 * scale;
-        let r = if z[j] <= lo + tol { (-gs).max(0.0) } else if z[j] >= hi - tol { gs.max(0.0) } else { gs.abs() };
+        let r = if z[j] <= lo + tol {
+            (-gs).max(0.0)
+        } else if z[j] >= hi - tol {
+            gs.max(0.0)
+        } else {
+            gs.abs()
+        };
         worst = worst.max(r);
     }
     worst
@@ -62,11 +80,23 @@ fn converged_plans_satisfy_kkt_and_bounds() {
         }
         for k in 0..plan.horizon {
             assert!(plan.force_reference_at(k).iter().all(|f| f.abs() <= 20.0 + 1e-12));
-            assert!(plan.mass_at(k).iter().all(|m| (7.0 - 1e-12..=20.0 + 1e-12).contains(m)));
-            assert!(plan.damping_at(k).iter().all(|d| (500.0 - 1e-9..=2000.0 + 1e-9).contains(d)));
+            assert!(
+                plan.mass_at(k)
+                    .iter()
+                    .all(|m| (7.0 - 1e-12..=20.0 + 1e-12).contains(m))
+            );
+            assert!(
+                plan.damping_at(k)
+                    .iter()
+                    .all(|d| (500.0 - 1e-9..=2000.0 + 1e-9).contains(d))
+            );
             // Held impedance within one rate step of the rendered one.
             assert!(plan.mass_at(k).iter().all(|m| (m - 10.0).abs() <= 0.4 + 1e-12));
-            assert!(plan.damping_at(k).iter().all(|d| (d - 1500.0).abs() <= 250.0 + 1e-9));
+            assert!(
+                plan.damping_at(k)
+                    .iter()
+                    .all(|d| (d - 1500.0).abs() <= 250.0 + 1e-9)
+            );
         }
     }
 }
@@ -89,9 +119,16 @@ fn clarabel_and_the_dense_ipm_agree() {
         }
         let (a, b) = (&plans[0].1, &plans[1].1);
         for j in 0..a.len() {
-            assert!((a[j] - b[j]).abs() <= 1e-4 * (1.0 + a[j].abs()), "z[{j}]: dense {} clarabel {}", a[j], b[j]);
+            assert!(
+                (a[j] - b[j]).abs() <= 1e-4 * (1.0 + a[j].abs()),
+                "z[{j}]: dense {} clarabel {}",
+                a[j],
+                b[j]
+            );
         }
-        assert!((plans[0].0.objective - plans[1].0.objective).abs() <= 1e-6 * (1.0 + plans[0].0.objective.abs()));
+        assert!(
+            (plans[0].0.objective - plans[1].0.objective).abs() <= 1e-6 * (1.0 + plans[0].0.objective.abs())
+        );
     }
 }
 
@@ -130,7 +167,13 @@ fn rti_tracks_the_converged_solution_along_a_replay() {
     let (mut mass, mut damping) = (prob.initial_mass.clone(), prob.initial_damping.clone());
     let (mut fr_err, mut d_err, mut count, mut d_mean) = (0.0, 0.0f64, 0, 0.0);
     for (k, rec) in prob.replay.iter().enumerate() {
-        let inp = PlannerInput { pose: &rec.pose, velocity: &rec.velocity, belief: &rec.belief, mass: &mass, damping: &damping };
+        let inp = PlannerInput {
+            pose: &rec.pose,
+            velocity: &rec.velocity,
+            belief: &rec.belief,
+            mass: &mass,
+            damping: &damping,
+        };
         let a = pc.solve(&inp).expect("converge").clone();
         let b = pr.solve(&inp).expect("rti").clone();
         assert_ne!(b.status, SolveStatus::Failed);
@@ -148,7 +191,9 @@ fn rti_tracks_the_converged_solution_along_a_replay() {
     }
     fr_err /= count as f64;
     d_mean /= count as f64;
-    println!("RTI vs converged: mean |f_r| difference {fr_err:.4} N, relative damping difference mean {d_mean:.4} max {d_err:.4}");
+    println!(
+        "RTI vs converged: mean |f_r| difference {fr_err:.4} N, relative damping difference mean {d_mean:.4} max {d_err:.4}"
+    );
     assert!(fr_err < 0.2, "mean force reference difference {fr_err} N");
     assert!(d_mean < 0.02, "mean damping difference {d_mean}");
     assert!(d_err < 0.2, "max damping difference {d_err}");
@@ -181,9 +226,17 @@ fn a_failed_solve_falls_back_inside_the_bounds() {
     let plan = solve(&mut p, [0.4, 0.0, -0.3379], [0.0, 0.0, -0.2], 25.0, 3000.0);
     assert_eq!(plan.status, SolveStatus::Failed);
     for k in 0..plan.horizon {
-        assert!(plan.force_reference_at(k).iter().all(|f| f.is_finite() && f.abs() <= 5.0));
+        assert!(
+            plan.force_reference_at(k)
+                .iter()
+                .all(|f| f.is_finite() && f.abs() <= 5.0)
+        );
         // Rendered 25 kg / 3000 Ns/m is above the range: the fallback moves towards it at the rate limit.
-        assert!(plan.mass_at(k).iter().all(|m| (*m - 24.6).abs() < 1e-9), "{:?}", plan.mass);
+        assert!(
+            plan.mass_at(k).iter().all(|m| (*m - 24.6).abs() < 1e-9),
+            "{:?}",
+            plan.mass
+        );
         assert!(plan.damping_at(k).iter().all(|d| (*d - 2750.0).abs() < 1e-9));
     }
 }
@@ -198,14 +251,28 @@ fn bad_settings_and_inputs_are_typed_errors() {
     }
     let mut s = PlannerSettings::default();
     s.bounds.mass_max = 1.0;
-    assert!(matches!(s.validate(), Err(SettingsError::OutOfRange { field, .. }) if field == "bounds.mass_max"));
+    assert!(
+        matches!(s.validate(), Err(SettingsError::OutOfRange { field, .. }) if field == "bounds.mass_max")
+    );
     let mut s = PlannerSettings::default();
     s.chance.axes = vec![true];
     assert!(matches!(s.validate(), Err(SettingsError::Length { .. })));
     let mut p = Planner::new(one_mode(), PlannerSettings::default()).expect("planner");
-    let r = p.solve(&PlannerInput { pose: &[0.0; 2], velocity: &[0.0; 3], belief: &[1.0], mass: &[10.0; 3], damping: &[800.0; 3] });
+    let r = p.solve(&PlannerInput {
+        pose: &[0.0; 2],
+        velocity: &[0.0; 3],
+        belief: &[1.0],
+        mass: &[10.0; 3],
+        damping: &[800.0; 3],
+    });
     assert!(r.is_err());
-    let r = p.solve(&PlannerInput { pose: &[f64::NAN; 3], velocity: &[0.0; 3], belief: &[1.0], mass: &[10.0; 3], damping: &[800.0; 3] });
+    let r = p.solve(&PlannerInput {
+        pose: &[f64::NAN; 3],
+        velocity: &[0.0; 3],
+        belief: &[1.0],
+        mass: &[10.0; 3],
+        damping: &[800.0; 3],
+    });
     assert!(r.is_err());
 }
 
@@ -225,7 +292,9 @@ fn problem_file_round_trip_and_replay() {
     let s = run_replay(&short, model, back.settings.clone()).expect("replay");
     assert_eq!(s.status.len(), 10);
     // A bad value in the file is an error naming the field.
-    let text = std::fs::read_to_string(&path).expect("read").replacen("\"horizon\": 5", "\"horizon\": 0", 1);
+    let text = std::fs::read_to_string(&path)
+        .expect("read")
+        .replacen("\"horizon\": 5", "\"horizon\": 0", 1);
     std::fs::write(&path, text).expect("write");
     let err = read_problem(&path).expect_err("horizon 0");
     assert!(err.to_string().contains("horizon"), "{err}");

@@ -12,7 +12,11 @@ fn summary_line(name: &str, s: &comanip_mpc::ReplaySummary) {
         count(SolveStatus::Softened),
         count(SolveStatus::IterationLimit),
         count(SolveStatus::Failed),
-        { let mut v = s.sqp_iterations.clone(); v.sort(); v[v.len() / 2] },
+        {
+            let mut v = s.sqp_iterations.clone();
+            v.sort();
+            v[v.len() / 2]
+        },
         s.mass.last(),
         s.damping.last(),
         s.force_reference.last()
