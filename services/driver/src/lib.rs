@@ -15,6 +15,28 @@
 //!   `streams::DRIVER_STATUS` (50 Hz).
 //! - [`bench::run_bench`]: tick compute time.
 //!
+//! ```
+//! use comanip_driver::{Config, Driver, StateInput, WrenchInput};
+//! let mut driver = Driver::new(&Config::default());
+//! let mut state = StateInput {
+//!     stamp_ns: 1_000_000_000,
+//!     position: [0.7, 0.0, 0.5],
+//!     orientation: [0.0, 0.0, 0.0, 1.0],
+//!     linear_velocity: [0.0; 3],
+//!     angular_velocity: [0.0; 3],
+//! };
+//! // No plan yet: the safe impedance (10 kg, 600 Ns/m). A person pushes with 12 N along x.
+//! for _ in 0..500 {
+//!     state.stamp_ns += 1_000_000;
+//!     let wrench = WrenchInput { stamp_ns: state.stamp_ns, wrench: [12.0, 0.0, 0.0, 0.0, 0.0, 0.0] };
+//!     let command = driver.tick(&state, Some(&wrench)).unwrap();
+//!     state.position = command.position;
+//! }
+//! let v = (state.position[0] - 0.7) / 0.5;
+//! assert!((driver.snapshot().mass[0] - 10.0).abs() < 1e-12);
+//! assert!(v > 0.018 && v < 0.02, "about 12 N / 600 Ns/m = 0.02 m/s: {v}");
+//! ```
+//!
 //! [`ImpedancePlan`]: comanip_protocol::msgs::ImpedancePlan
 #![deny(missing_docs)]
 
