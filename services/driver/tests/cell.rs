@@ -380,6 +380,8 @@ fn both_command_paths_close_the_loop() {
         config.timing.command_thread = thread;
         let mut cell = Cell::start("contact-soft", config);
         cell.run_for(0.3);
+        // The last steps wait for their status, so the log shows the mode whatever the scheduling.
+        cell.sync_status = 1290..1300;
         let start = Instant::now();
         cell.run_for(1.0);
         let rate = 1000.0 / start.elapsed().as_secs_f64();

@@ -90,12 +90,25 @@ fn node_forwards_with_raw_stamps_reports_stale_and_tares_on_request() {
     .expect("put");
     std::thread::sleep(Duration::from_millis(20));
     let shifted = [at_rest[0] + 2.0, at_rest[1], at_rest[2], 0.0, 0.0, 0.0];
-    for k in 401..=460 {
+    // Keep the sensor streaming while waiting for the report: it must be tared anew and not stale.
+    let deadline = Instant::now() + Duration::from_secs(3);
+    let mut k = 401;
+    let retared = loop {
+        assert!(Instant::now() < deadline, "no status with the new bias");
         ft.put(&raw(k, shifted)).expect("put");
-        std::thread::sleep(Duration::from_micros(200));
-    }
-    let retared = wait_status(&statuses, |s| (s.bias.force.x - 2.5).abs() < 1e-9);
-    assert!(!retared.faults.iter().any(|f| f == "stale"));
+        k += 1;
+        std::thread::sleep(Duration::from_micros(500));
+        if let Some(s) = statuses.try_recv()
+            && (s.message.bias.force.x - 2.5).abs() < 1e-9
+        {
+            break s.message;
+        }
+    };
+    assert!(
+        !retared.faults.iter().any(|f| f == "stale"),
+        "{:?}",
+        retared.faults
+    );
 
     // A NaN sample: dropped by the bus, counted and reported by sensing.
     let mut bytes = comanip_protocol::encode(&raw(461, [777.25, 0.0, 0.0, 0.0, 0.0, 0.0])).expect("valid");
