@@ -1,0 +1,324 @@
+//! Reading MCAP files: [`Log`] (every readable message, in file order), [`info`] (the `comanip info` table) and
+//! [`recover`] (rewrite a file cut short, by a SIGKILL or a full disk, as a whole one).
+
+use std::collections::HashMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use mcap::read::Options;
+use serde::Serialize;
+
+use crate::out::RecordingSummary;
+use crate::{Config, Error, Recording};
+
+/// An MCAP file read into memory.
+#[derive(Debug)]
+pub struct Log {
+    path: PathBuf,
+    bytes: Vec<u8>,
+}
+
+/// How far reading a file got.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ReadOutcome {
+    /// Messages read.
+    pub messages: u64,
+    /// The file has its summary, footer and end magic: it was closed properly.
+    pub complete: bool,
+    /// Why reading stopped before the end of the data, if it did (a truncated chunk, for a killed recorder).
+    pub stopped: Option<String>,
+}
+
+impl Log {
+    /// Reads the file at `path`.
+    pub fn open(path: &Path) -> Result<Self, Error> {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        if !bytes.starts_with(mcap::MAGIC) {
+            return Err(Error::BadLog {
+                path: path.to_owned(),
+                reason: "not an MCAP file (no magic bytes)".into(),
+            });
+        }
+        Ok(Self {
+            path: path.to_owned(),
+            bytes,
+        })
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Size of the file, bytes.
+    pub fn len(&self) -> usize {
+        self.bytes.len()
+    }
+
+    /// Whether the file holds only its magic.
+    pub fn is_empty(&self) -> bool {
+        self.bytes.len() <= mcap::MAGIC.len()
+    }
+
+    /// Whether the file was closed properly (summary, footer, end magic).
+    pub fn is_complete(&self) -> bool {
+        self.bytes.ends_with(mcap::MAGIC) && matches!(mcap::read::footer(&self.bytes), Ok(_))
+    }
+
+    /// The profile in the file's header record (`ros2` for comanip's files).
+    pub fn profile(&self) -> Option<String> {
+        let mut records =
+            mcap::read::LinearReader::new_with_options(&self.bytes, Options::IgnoreEndMagic.into()).ok()?;
+        match records.next()? {
+            Ok(mcap::records::Record::Header(h)) => Some(h.profile),
+            _ => None,
+        }
+    }
+
+    /// Calls `visit` with every readable message in file order: for a file cut short, every message of every
+    /// complete chunk. Stops at the first error `visit` returns.
+    pub fn for_each<F>(&self, mut visit: F) -> Result<ReadOutcome, Error>
+    where
+        F: FnMut(&mcap::Message<'_>) -> Result<(), Error>,
+    {
+        let complete = self.is_complete();
+        let stream = mcap::MessageStream::new_with_options(&self.bytes, Options::IgnoreEndMagic.into())?;
+        let mut messages = 0u64;
+        let mut stopped = None;
+        for item in stream {
+            match item {
+                Ok(message) => {
+                    visit(&message)?;
+                    messages += 1;
+                }
+                Err(e) => {
+                    stopped = Some(e.to_string());
+                    break;
+                }
+            }
+        }
+        Ok(ReadOutcome {
+            messages,
+            complete,
+            stopped,
+        })
+    }
+}
+
+/// One channel in [`LogInfo`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ChannelInfo {
+    /// Channel id in the file.
+    pub id: u16,
+    /// Topic.
+    pub topic: String,
+    /// Schema name (ROS 2 type), empty for a schema-less channel.
+    #[serde(rename = "type")]
+    pub type_name: String,
+    /// Message encoding.
+    pub encoding: String,
+    /// Messages.
+    pub messages: u64,
+    /// Payload bytes.
+    pub bytes: u64,
+    /// Mean rate from first to last message, Hz (0 for fewer than two).
+    pub rate_hz: f64,
+    /// First log time, ns.
+    pub first_ns: u64,
+    /// Last log time, ns.
+    pub last_ns: u64,
+}
+
+/// What `comanip info` prints.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LogInfo {
+    /// The file.
+    pub path: PathBuf,
+    /// Its size, bytes.
+    pub file_bytes: u64,
+    /// Profile of its header.
+    pub profile: Option<String>,
+    /// Messages, all channels.
+    pub messages: u64,
+    /// First log time, ns.
+    pub start_ns: u64,
+    /// Last log time, ns.
+    pub end_ns: u64,
+    /// From first to last message, s.
+    pub duration_s: f64,
+    /// Closed properly.
+    pub complete: bool,
+    /// Why reading stopped early, for a file cut short.
+    pub stopped: Option<String>,
+    /// Channels by id.
+    pub channels: Vec<ChannelInfo>,
+}
+
+/// Reads every message of `path` and tallies its channels.
+pub fn info(path: &Path) -> Result<LogInfo, Error> {
+    let log = Log::open(path)?;
+    let mut channels: HashMap<u16, ChannelInfo> = HashMap::new();
+    let outcome = log.for_each(|m| {
+        let c = channels.entry(m.channel.id).or_insert_with(|| ChannelInfo {
+            id: m.channel.id,
+            topic: m.channel.topic.clone(),
+            type_name: m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default(),
+            encoding: m.channel.message_encoding.clone(),
+            messages: 0,
+            bytes: 0,
+            rate_hz: 0.0,
+            first_ns: m.log_time,
+            last_ns: m.log_time,
+        });
+        c.messages += 1;
+        c.bytes += m.data.len() as u64;
+        c.first_ns = c.first_ns.min(m.log_time);
+        c.last_ns = c.last_ns.max(m.log_time);
+        Ok(())
+    })?;
+    let mut channels: Vec<ChannelInfo> = channels.into_values().collect();
+    channels.sort_by_key(|c| c.id);
+    for c in &mut channels {
+        let span = c.last_ns.saturating_sub(c.first_ns) as f64 * 1e-9;
+        if c.messages > 1 && span > 0.0 {
+            c.rate_hz = (c.messages - 1) as f64 / span;
+        }
+    }
+    let start_ns = channels.iter().map(|c| c.first_ns).min().unwrap_or(0);
+    let end_ns = channels.iter().map(|c| c.last_ns).max().unwrap_or(0);
+    Ok(LogInfo {
+        path: path.to_owned(),
+        file_bytes: log.len() as u64,
+        profile: log.profile(),
+        messages: outcome.messages,
+        start_ns,
+        end_ns,
+        duration_s: end_ns.saturating_sub(start_ns) as f64 * 1e-9,
+        complete: outcome.complete,
+        stopped: outcome.stopped,
+        channels,
+    })
+}
+
+impl fmt::Display for LogInfo {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "file:      {} ({} bytes)",
+            self.path.display(),
+            self.file_bytes
+        )?;
+        writeln!(f, "profile:   {}", self.profile.as_deref().unwrap_or("-"))?;
+        writeln!(f, "messages:  {}", self.messages)?;
+        writeln!(f, "duration:  {:.3} s", self.duration_s)?;
+        match (&self.complete, &self.stopped) {
+            (true, None) => writeln!(f, "state:     complete")?,
+            (_, Some(why)) => writeln!(
+                f,
+                "state:     cut short ({why}); `comanip mcap recover` makes it whole"
+            )?,
+            (false, None) => writeln!(f, "state:     no summary; `comanip mcap recover` makes it whole")?,
+        }
+        let width = self
+            .channels
+            .iter()
+            .map(|c| c.topic.len())
+            .max()
+            .unwrap_or(5)
+            .max(5);
+        writeln!(
+            f,
+            "\n{:<width$}  {:<36} {:>9} {:>10} {:>12}",
+            "topic", "type", "messages", "rate Hz", "bytes"
+        )?;
+        for c in &self.channels {
+            writeln!(
+                f,
+                "{:<width$}  {:<36} {:>9} {:>10.1} {:>12}",
+                c.topic, c.type_name, c.messages, c.rate_hz, c.bytes
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// What [`recover`] did.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct RecoverReport {
+    /// The file read.
+    pub input: PathBuf,
+    /// The file written.
+    pub output: PathBuf,
+    /// How far reading the input got.
+    pub read: ReadOutcome,
+    /// What the output holds.
+    pub written: RecordingSummary,
+}
+
+impl fmt::Display for RecoverReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "recovered {} messages on {} channels from {} into {}",
+            self.written.messages,
+            self.written.channels.len(),
+            self.input.display(),
+            self.output.display()
+        )?;
+        if let Some(why) = &self.read.stopped {
+            writeln!(
+                f,
+                "input ends in an incomplete record ({why}); everything before it was kept"
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// The default output of `comanip mcap recover IN`: `IN` with `.recovered.mcap` for its extension.
+pub fn recovered_path(input: &Path) -> PathBuf {
+    input.with_extension("recovered.mcap")
+}
+
+/// Reads every complete chunk and message of `input` and writes them, with their schemas, channels, sequence
+/// numbers and times, into a whole file at `output` (summary, indexes, rosbag2 metadata).
+pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, Error> {
+    if input == output {
+        return Err(Error::BadLog {
+            path: input.to_owned(),
+            reason: "recover needs an output different from its input".into(),
+        });
+    }
+    let log = Log::open(input)?;
+    let config = Config::default();
+    let mut out = Recording::create(output, &config)?;
+    let mut index: HashMap<u16, usize> = HashMap::new();
+    let read = log.for_each(|m| {
+        let i = match index.get(&m.channel.id) {
+            Some(&i) => i,
+            None => {
+                let schema = m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map(|s| (s.name.as_str(), s.encoding.as_str(), s.data.as_ref()));
+                let i = out.add_foreign_channel(&m.channel.topic, &m.channel.message_encoding, schema)?;
+                index.insert(m.channel.id, i);
+                i
+            }
+        };
+        out.write_foreign(i, m.sequence, m.log_time, m.publish_time, &m.data)
+    })?;
+    let written = out.finish()?;
+    Ok(RecoverReport {
+        input: input.to_owned(),
+        output: output.to_owned(),
+        read,
+        written,
+    })
+}

@@ -1,0 +1,297 @@
+//! [`Recording`]: an MCAP file in the `ros2` profile being written, one channel per stream.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::Path;
+
+use comanip_protocol::{StreamInfo, schema_text, streams};
+use mcap::records::{MessageHeader, Metadata};
+use serde::Serialize;
+
+use crate::config::Compression;
+use crate::rosbag2::{self, TopicCount};
+use crate::stamp::header_stamp_ns;
+use crate::{Config, Error};
+
+/// Profile, message and schema encodings of the files comanip writes (REFERENCE section 5).
+pub const PROFILE: &str = "ros2";
+/// Message encoding of every channel.
+pub const MESSAGE_ENCODING: &str = "cdr";
+/// Schema encoding of every schema.
+pub const SCHEMA_ENCODING: &str = "ros2msg";
+
+/// What [`Recording::write`] did with a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Written {
+    /// Written to its stream's channel.
+    Recorded,
+    /// The key names no comanip stream: skipped and counted (see [`RecordingSummary::unknown_keys`]).
+    UnknownKey,
+}
+
+/// Counts of one channel of a file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ChannelCount {
+    /// Topic, `/comanip/<cell>/<stream>`.
+    pub topic: String,
+    /// ROS 2 type name.
+    pub type_name: String,
+    /// Messages written.
+    pub messages: u64,
+    /// Payload bytes written.
+    pub bytes: u64,
+}
+
+/// What a finished file holds.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct RecordingSummary {
+    /// Channels in the order they were first seen.
+    pub channels: Vec<ChannelCount>,
+    /// Messages written, all channels.
+    pub messages: u64,
+    /// Samples on keys that name no comanip stream, per key: not written, because a `ros2`-profile file needs a
+    /// schema per channel and replay needs a stream to publish on.
+    pub unknown_keys: BTreeMap<String, u64>,
+    /// Earliest log time, ns (0 when empty).
+    pub start_ns: u64,
+    /// Latest log time, ns (0 when empty).
+    pub end_ns: u64,
+}
+
+struct Channel {
+    id: u16,
+    sequence: u32,
+    count: ChannelCount,
+}
+
+/// An MCAP file being written: channels are added as their streams first appear.
+pub struct Recording<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    file_name: String,
+    by_key: HashMap<String, usize>,
+    channels: Vec<Channel>,
+    schemas: HashMap<&'static str, u16>,
+    unknown_keys: BTreeMap<String, u64>,
+    bounds: Option<(u64, u64)>,
+}
+
+impl<W: Write + Seek> std::fmt::Debug for Recording<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recording")
+            .field("file_name", &self.file_name)
+            .field("channels", &self.channels.len())
+            .finish()
+    }
+}
+
+pub(crate) fn write_options(config: &Config) -> mcap::WriteOptions {
+    let (compression, level) = match config.compression {
+        Compression::Zstd => (Some(mcap::Compression::Zstd), config.zstd_level),
+        Compression::Lz4 => (Some(mcap::Compression::Lz4), 0),
+        Compression::None => (None, 0),
+    };
+    mcap::WriteOptions::new()
+        .profile(PROFILE)
+        .library(concat!("comanip-recorder/", env!("CARGO_PKG_VERSION")))
+        .compression(compression)
+        .compression_level(level)
+        .chunk_size(Some(config.chunk_size_bytes))
+}
+
+impl Recording<BufWriter<File>> {
+    /// Creates (or truncates) the file at `path`.
+    pub fn create(path: &Path, config: &Config) -> Result<Self, Error> {
+        let file = File::create(path).map_err(|e| Error::io(path, e))?;
+        let name = path.file_name().map_or_else(
+            || "recording.mcap".to_owned(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        Self::new(BufWriter::with_capacity(1 << 20, file), &name, config)
+    }
+}
+
+impl<W: Write + Seek> Recording<W> {
+    /// Starts a file on `w`; `file_name` goes into the rosbag2 metadata.
+    pub fn new(w: W, file_name: &str, config: &Config) -> Result<Self, Error> {
+        let writer = write_options(config).create(w)?;
+        Ok(Self {
+            writer,
+            file_name: file_name.to_owned(),
+            by_key: HashMap::new(),
+            channels: Vec::new(),
+            schemas: HashMap::new(),
+            unknown_keys: BTreeMap::new(),
+            bounds: None,
+        })
+    }
+
+    /// Writes the sample received at `log_time_ns` on `key`. Its publish time is the stamp in its header, or
+    /// the log time when the header cannot be read.
+    pub fn write(&mut self, key: &str, payload: &[u8], log_time_ns: u64) -> Result<Written, Error> {
+        let index = match self.by_key.get(key) {
+            Some(&i) => i,
+            None => match streams::find(key) {
+                Some(info) if key.starts_with(streams::PREFIX) => self.add_stream(key, info)?,
+                _ => {
+                    *self.unknown_keys.entry(key.to_owned()).or_insert(0) += 1;
+                    return Ok(Written::UnknownKey);
+                }
+            },
+        };
+        let publish_time = header_stamp_ns(payload).unwrap_or(log_time_ns);
+        self.write_indexed(index, log_time_ns, publish_time, payload)?;
+        Ok(Written::Recorded)
+    }
+
+    fn write_indexed(
+        &mut self,
+        index: usize,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<(), Error> {
+        let channel = &mut self.channels[index];
+        let header = MessageHeader {
+            channel_id: channel.id,
+            sequence: channel.sequence,
+            log_time,
+            publish_time,
+        };
+        self.writer.write_to_known_channel(&header, data)?;
+        channel.sequence = channel.sequence.wrapping_add(1);
+        channel.count.messages += 1;
+        channel.count.bytes += data.len() as u64;
+        self.bounds = Some(match self.bounds {
+            None => (log_time, log_time),
+            Some((a, b)) => (a.min(log_time), b.max(log_time)),
+        });
+        Ok(())
+    }
+
+    fn add_stream(&mut self, key: &str, info: &StreamInfo) -> Result<usize, Error> {
+        let schema_id = match self.schemas.get(info.def.name) {
+            Some(&id) => id,
+            None => {
+                let text = schema_text(info.def);
+                let id = self
+                    .writer
+                    .add_schema(info.def.name, SCHEMA_ENCODING, text.as_bytes())?;
+                self.schemas.insert(info.def.name, id);
+                id
+            }
+        };
+        let topic = format!("/{key}");
+        let index = self.add_channel(schema_id, &topic, info.def.name)?;
+        self.by_key.insert(key.to_owned(), index);
+        Ok(index)
+    }
+
+    fn add_channel(&mut self, schema_id: u16, topic: &str, type_name: &str) -> Result<usize, Error> {
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new())?;
+        self.channels.push(Channel {
+            id,
+            sequence: 0,
+            count: ChannelCount {
+                topic: topic.to_owned(),
+                type_name: type_name.to_owned(),
+                messages: 0,
+                bytes: 0,
+            },
+        });
+        Ok(self.channels.len() - 1)
+    }
+
+    /// Closes the open chunk and flushes the file, so everything written so far survives a SIGKILL.
+    pub fn flush(&mut self) -> Result<(), Error> {
+        self.writer.flush()?;
+        Ok(())
+    }
+
+    /// Samples skipped so far on `key`, a key that names no comanip stream.
+    pub fn unknown_count(&self, key: &str) -> u64 {
+        self.unknown_keys.get(key).copied().unwrap_or(0)
+    }
+
+    /// Messages written so far.
+    pub fn messages(&self) -> u64 {
+        self.channels.iter().map(|c| c.count.messages).sum()
+    }
+
+    /// The summary of what was written so far.
+    pub fn summary(&self) -> RecordingSummary {
+        let (start_ns, end_ns) = self.bounds.unwrap_or((0, 0));
+        RecordingSummary {
+            channels: self.channels.iter().map(|c| c.count.clone()).collect(),
+            messages: self.messages(),
+            unknown_keys: self.unknown_keys.clone(),
+            start_ns,
+            end_ns,
+        }
+    }
+
+    /// Writes the rosbag2 metadata record, the summary and the index, and closes the file.
+    pub fn finish(mut self) -> Result<RecordingSummary, Error> {
+        let summary = self.summary();
+        let topics: Vec<TopicCount> = summary
+            .channels
+            .iter()
+            .map(|c| TopicCount {
+                name: c.topic.clone(),
+                type_name: c.type_name.clone(),
+                messages: c.messages,
+            })
+            .collect();
+        let yaml = rosbag2::serialized_metadata(&self.file_name, &topics, summary.start_ns, summary.end_ns);
+        self.writer.write_metadata(&Metadata {
+            name: rosbag2::RECORD_NAME.to_owned(),
+            metadata: BTreeMap::from([(rosbag2::KEY.to_owned(), yaml)]),
+        })?;
+        self.writer.finish()?;
+        let mut inner = self.writer.into_inner();
+        inner.flush().map_err(|e| Error::io(&self.file_name, e))?;
+        Ok(summary)
+    }
+
+    /// Adds a channel as found in another file (recover): `schema` is `(name, encoding, data)`.
+    pub(crate) fn add_foreign_channel(
+        &mut self,
+        topic: &str,
+        message_encoding: &str,
+        schema: Option<(&str, &str, &[u8])>,
+    ) -> Result<usize, Error> {
+        let (schema_id, type_name) = match schema {
+            Some((name, encoding, data)) => (self.writer.add_schema(name, encoding, data)?, name),
+            None => (0, ""),
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())?;
+        self.channels.push(Channel {
+            id,
+            sequence: 0,
+            count: ChannelCount {
+                topic: topic.to_owned(),
+                type_name: type_name.to_owned(),
+                messages: 0,
+                bytes: 0,
+            },
+        });
+        Ok(self.channels.len() - 1)
+    }
+
+    /// Writes a message to a channel added by [`Recording::add_foreign_channel`], keeping its sequence.
+    pub(crate) fn write_foreign(
+        &mut self,
+        index: usize,
+        sequence: u32,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<(), Error> {
+        self.channels[index].sequence = sequence;
+        self.write_indexed(index, log_time, publish_time, data)
+    }
+}
