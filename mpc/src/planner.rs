@@ -435,11 +435,13 @@ impl Planner {
                 // Take the (tiny) step anyway so the plan is the QP's.
             }
             let progressed = match self.s.solver.mode {
-                SolveMode::RealTimeIteration => {
+                // RTI takes its one step with the same line search: in stiff contact a full Gauss-Newton step
+                // can overshoot, and RTI would then drift away call after call.
+                SolveMode::RealTimeIteration if !self.s.solver.rti_line_search => {
                     self.full_step();
                     true
                 }
-                SolveMode::Converge => self.line_search_step(),
+                _ => self.line_search_step(),
             };
             if converged || !progressed {
                 break;

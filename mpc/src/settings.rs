@@ -276,6 +276,9 @@ pub struct SolverSettings {
     pub qp_max_iterations: usize,
     /// Levenberg regularisation added to the Gauss-Newton Hessian (scaled units). Default 1e-8.
     pub regularisation: f64,
+    /// In RTI mode, backtrack the one step on the merit of the simulated trajectory (true) or take the full
+    /// step with the linearised states (false, classic RTI). Default true.
+    pub rti_line_search: bool,
 }
 
 impl Default for SolverSettings {
@@ -287,6 +290,7 @@ impl Default for SolverSettings {
             qp_backend: QpBackend::Dense,
             qp_max_iterations: 60,
             regularisation: 1e-8,
+            rti_line_search: true,
         }
     }
 }
