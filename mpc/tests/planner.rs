@@ -300,3 +300,54 @@ fn problem_file_round_trip_and_replay() {
     assert!(err.to_string().contains("horizon"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn six_dof_problem_solves_and_converges() {
+    // Translation and rotation: a spring towards a pose, unit variances; per-axis settings with 6 entries.
+    let mut m = comanip_mpc::AnalyticModel::free("pose", 6);
+    m.gain = vec![200.0, 200.0, 200.0, 5.0, 5.0, 5.0];
+    m.goal = vec![0.5, 0.0, 0.1, 0.1, -0.1, 0.0];
+    let mut s = PlannerSettings {
+        dim: 6,
+        ..PlannerSettings::default()
+    };
+    s.bounds.force_reference = vec![20.0, 20.0, 20.0, 6.0, 6.0, 6.0];
+    for v in [
+        &mut s.costs.velocity,
+        &mut s.costs.covariance_position,
+        &mut s.costs.covariance_velocity,
+        &mut s.costs.force_mean,
+        &mut s.costs.force_variance,
+        &mut s.costs.force_reference,
+        &mut s.costs.disturbance.weight,
+        &mut s.chance.bound,
+    ] {
+        let first = v[0];
+        *v = vec![first; 6];
+    }
+    s.chance.axes = vec![false; 6];
+    s.well_damped.axes = vec![false; 6];
+    s.validate().expect("valid 6-DOF settings");
+    let mut p = Planner::new(PlannerModel::Analytic(vec![m]), s).expect("planner");
+    let pose = [0.45, 0.0, 0.1, 0.0, 0.0, 0.0];
+    let plan = p
+        .solve(&PlannerInput {
+            pose: &pose,
+            velocity: &[0.0; 6],
+            belief: &[1.0],
+            mass: &[10.0; 6],
+            damping: &[800.0; 6],
+        })
+        .expect("solve")
+        .clone();
+    assert_eq!(plan.status, SolveStatus::Converged, "{:?}", plan.status);
+    assert_eq!(plan.force_reference_at(0).len(), 6);
+    // The person pulls +x and +rx, -ry: the force reference assists (negative f_r along +force).
+    let fr = plan.force_reference_at(0);
+    assert!(fr[0] < 0.0 && fr[3] < 0.0 && fr[4] > 0.0, "{fr:?}");
+    assert!(
+        fr.iter()
+            .zip([20.0, 20.0, 20.0, 6.0, 6.0, 6.0])
+            .all(|(f, b)| f.abs() <= b + 1e-9)
+    );
+}
