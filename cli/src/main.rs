@@ -31,6 +31,10 @@ enum Command {
     Services(cmd::services::Args),
     /// Run a benchmark and print a table, or one JSON object with --json.
     Bench(cmd::bench::Args),
+    /// Run one service in this process until SIGINT/SIGTERM: `comanip run sim --config sim.toml`.
+    Run(cmd::run::Args),
+    /// Run the simulated robot, environment and person (the `sim` service with flags instead of a file).
+    Sim(cmd::run::SimArgs),
     /// Run the whole cell with the simulated robot in one process.
     Demo,
 }
@@ -44,6 +48,8 @@ fn main() -> Result<()> {
         Command::Pub(args) => cmd::publish::run(&cli.connect, &args),
         Command::Services(args) => cmd::services::run(&cli.connect, &args),
         Command::Bench(args) => cmd::bench::run(&cli.connect, args),
+        Command::Run(args) => cmd::run::run(&cli.connect, &args),
+        Command::Sim(args) => cmd::run::sim(&cli.connect, &args),
         Command::Demo => {
             anyhow::bail!(
                 "`comanip demo` is not built yet: it needs the services, the simulator and the planner \

@@ -24,6 +24,30 @@ enum Which {
         #[arg(long, default_value_t = 5000)]
         samples: usize,
     },
+    /// GP prediction (mean, variance, gradients, Hessian) at M = 25..200 and hyperparameter fit time.
+    Gp {
+        /// Prediction queries per M.
+        #[arg(long, default_value_t = 20_000)]
+        queries: usize,
+        /// Fits timed.
+        #[arg(long, default_value_t = 5)]
+        fits: usize,
+    },
+    /// Simulated seconds per wall second in lockstep with the full sensor model, per scenario.
+    Sim {
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// Runs per scenario (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+    /// The recorder: its CPU share at the cell's rates (8 streams at 1 kHz) and the message rate it sustains.
+    Record {
+        /// Seconds of each phase at the cell's rate.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
     /// (internal) The second process of `bench bus`: answers pings.
     #[command(hide = true)]
     BusPong,
@@ -38,6 +62,24 @@ enum Which {
 pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
     match args.which {
         Which::Bus { samples } => bus(connect, samples, args.json),
+        Which::Gp { queries, fits } => {
+            let settings = comanip_models::GpBenchSettings { queries, fit_repeats: fits };
+            print_report(&comanip_models::run_gp_benchmark(&settings)?, args.json)
+        }
+        Which::Sim { seconds, repeats } => {
+            let config = comanip_sim::BenchConfig { simulated_s: seconds, repeats };
+            print_report(&comanip_sim::run_bench(&config)?, args.json)
+        }
+        Which::Record { seconds } => {
+            let options = comanip_recorder::bench::BenchOptions { seconds, ..Default::default() };
+            let report = comanip_recorder::bench::run(&options)?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
+            Ok(())
+        }
         Which::BusPong => {
             let bus = Bus::open(connect)?;
             let _pong = bench::serve_pong(&bus)?;

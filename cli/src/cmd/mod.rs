@@ -4,6 +4,7 @@ pub mod bench;
 pub mod echo;
 pub mod publish;
 pub mod router;
+pub mod run;
 pub mod services;
 pub mod topics;
 

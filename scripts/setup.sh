@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Installs what building and testing comanip needs on a Debian/Ubuntu machine, where it is missing.
+# Safe to run again: it only installs what is not there. Needs root (or sudo) for apt-get.
+set -euo pipefail
+
+need_apt=()
+command -v pkg-config >/dev/null 2>&1 || need_apt+=(pkg-config)
+command -v g++ >/dev/null 2>&1 || need_apt+=(g++)
+command -v make >/dev/null 2>&1 || need_apt+=(make)
+# Bullet in double precision for the simulator (sim/build.rs links it through pkg-config bullet-float64).
+pkg-config --exists bullet-float64 2>/dev/null || need_apt+=(libbullet-dev)
+# `nice` (coreutils) is used by `comanip bench bus`; it is always there on Debian.
+
+if [ ${#need_apt[@]} -gt 0 ]; then
+    echo "setup: installing ${need_apt[*]}" >&2
+    SUDO=""
+    [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${need_apt[@]}"
+fi
+
+if ! command -v cargo >/dev/null 2>&1; then
+    echo "setup: cargo not found; install Rust 1.95 or newer (https://rustup.rs) and run again" >&2
+    exit 1
+fi

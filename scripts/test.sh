@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Runs every check comanip's CI runs: formatting, lints, the release build and all tests.
+# Installs what is missing first (scripts/setup.sh). Usage: scripts/test.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}"
+export CARGO_TERM_COLOR=never
+
+step() { echo; echo "== $* ($(date +%T))"; }
+
+step "cargo fmt --check"
+cargo fmt --all -- --check
+
+step "release build (the demo, the benchmarks and the slow tests all use it)"
+cargo build --release --workspace --all-targets
+
+step "clippy"
+cargo clippy --release --workspace --all-targets -- -D warnings
+
+step "tests"
+cargo test --release --workspace --no-fail-fast
+
+step "independent checks (Python readers of our files)"
+scripts/python-checks.sh
+
+echo; echo "all checks passed ($(date +%T))"
