@@ -1,0 +1,84 @@
+//! The planner service's own per-solve work (state prediction, latency estimate, plan message after the first
+//! fill) allocates nothing; the MPC library tests its own solve. One test in this binary: the
+//! counting allocator sees every thread.
+#![allow(unsafe_code)] // A counting global allocator needs `unsafe impl GlobalAlloc`.
+#![allow(clippy::unwrap_used)] // Test fixtures fail loudly.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use comanip_models::Integrator;
+use comanip_mpc::{AnalyticModel, Planner, PlannerInput, PlannerModel, PlannerSettings};
+use comanip_planner::{LatencyEstimator, PlanContext, PlanMessage, predict_state};
+use comanip_protocol::ros::Time;
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn per_solve_service_work_does_not_allocate() {
+    let mut push = AnalyticModel::free("push", 3);
+    push.offset = vec![0.0, 5.0, 0.0];
+    let modes = vec![AnalyticModel::free("free", 3), push];
+    let names = vec!["free".to_string(), "push".to_string()];
+    let mut planner = Planner::new(PlannerModel::Analytic(modes), PlannerSettings::default()).unwrap();
+    let mut msg = PlanMessage::new(&names, "control");
+    let ctx = |i: u64| PlanContext {
+        stamp: Time::from_nanos(i * 1_000_000),
+        plan_id: i,
+        step_dt: 0.045,
+        valid_for: 0.135,
+        belief: &[0.4, 0.6],
+        rotational_mass: [0.5; 3],
+        rotational_damping: [20.0; 3],
+    };
+    // The first fill sizes the message.
+    let plan = planner
+        .solve(&PlannerInput {
+            pose: &[0.5, 0.0, 0.4],
+            velocity: &[0.0; 3],
+            belief: &[0.4, 0.6],
+            mass: &[10.0; 3],
+            damping: &[800.0; 3],
+        })
+        .unwrap()
+        .clone();
+    msg.fill(&plan, &ctx(0));
+    let mut latency = LatencyEstimator::new(0.002, 0.2, 0.1);
+    let before = ALLOCS.load(Ordering::SeqCst);
+    for i in 1..500u64 {
+        let mut pose = [0.5, 0.0, 0.4];
+        let mut vel = [0.01, 0.0, 0.0];
+        predict_state(
+            &mut pose,
+            &mut vel,
+            &[8.0, 0.0, 0.0],
+            &[0.0; 3],
+            &[10.0; 3],
+            &[800.0; 3],
+            Integrator::Implicit,
+            latency.estimate_s(),
+            0.001,
+        );
+        latency.observe(0.003);
+        msg.fill(&plan, &ctx(i));
+    }
+    let after = ALLOCS.load(Ordering::SeqCst);
+    // Validation (protocol crate) formats field names, so it runs outside the counted loop.
+    comanip_protocol::Validate::validate(msg.message()).unwrap();
+    assert_eq!(msg.message().plan_id, 499);
+    assert_eq!(after - before, 0, "the per-solve service work allocated");
+}
