@@ -37,6 +37,16 @@ enum Command {
     Sim(cmd::run::SimArgs),
     /// Run the whole cell with the simulated robot in one process.
     Demo,
+    /// Record the cell's streams into an MCAP file (ros2 profile).
+    Record(cmd::record::Args),
+    /// Publish a recording back onto the bus with its original timing.
+    Replay(cmd::replay::Args),
+    /// Channels, types, counts, rates and duration of a recording.
+    Info(cmd::info::Args),
+    /// Tools on MCAP files: `comanip mcap recover IN`.
+    Mcap(cmd::mcap::Args),
+    /// PNG figures of a recording: force, mass and damping, belief, velocity spectrum.
+    Plot(cmd::plot::Args),
 }
 
 fn main() -> Result<()> {
@@ -50,6 +60,11 @@ fn main() -> Result<()> {
         Command::Bench(args) => cmd::bench::run(&cli.connect, args),
         Command::Run(args) => cmd::run::run(&cli.connect, &args),
         Command::Sim(args) => cmd::run::sim(&cli.connect, &args),
+        Command::Record(args) => cmd::record::run(&cli.connect, &args),
+        Command::Replay(args) => cmd::replay::run(&cli.connect, &args),
+        Command::Info(args) => cmd::info::run(&args),
+        Command::Mcap(args) => cmd::mcap::run(&args),
+        Command::Plot(args) => cmd::plot::run(&args),
         Command::Demo => {
             anyhow::bail!(
                 "`comanip demo` is not built yet: it needs the services, the simulator and the planner \

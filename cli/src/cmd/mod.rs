@@ -2,7 +2,12 @@
 
 pub mod bench;
 pub mod echo;
+pub mod info;
+pub mod mcap;
+pub mod plot;
 pub mod publish;
+pub mod record;
+pub mod replay;
 pub mod router;
 pub mod run;
 pub mod services;

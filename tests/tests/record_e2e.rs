@@ -1,0 +1,227 @@
+//! End to end, two processes: `comanip record` as a child recording what this process publishes over TCP.
+//!
+//! Needs the release binary: `cargo build --release -p comanip` first (it is looked up beside this test's
+//! executable, in target/release).
+
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use comanip_bus::{Bus, ConnectArgs, Shutdown};
+use comanip_recorder::Log;
+use comanip_recorder::load::{LOAD_STREAMS, LoadSent, publish_load};
+
+fn comanip_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/release/deps/record_e2e-<hash> -> target/release/comanip
+    let bin = exe
+        .parent()
+        .and_then(Path::parent)
+        .map(|dir| dir.join("comanip"))
+        .expect("target dir");
+    assert!(
+        bin.exists(),
+        "{} is missing: build it first with `cargo build --release -p comanip`",
+        bin.display()
+    );
+    bin
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// A bus listening on a fresh port for cell `cell`, and the `-e` endpoint for children.
+fn listening_bus(cell: &str) -> (Bus, String) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let args = ConnectArgs {
+        listen: vec![endpoint.clone()],
+        cfg: vec!["connect/endpoints:[]".into()],
+        cell: cell.into(),
+        ..ConnectArgs::default()
+    };
+    (Bus::open(&args).unwrap(), endpoint)
+}
+
+/// Kills the child when dropped, so a failing test leaves nothing running.
+struct Recorder(Option<Child>);
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn_recorder(endpoint: &str, cell: &str, out: &Path) -> Recorder {
+    let child = Command::new(comanip_binary())
+        .args(["-e", endpoint, "--cfg", "listen/endpoints:[]", "--cell", cell, "record", "--json", "--out"])
+        .arg(out)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("spawn comanip record");
+    Recorder(Some(child))
+}
+
+/// Waits for the recorder's liveliness token (declared once it has subscribed), then for routes to settle.
+fn wait_for_recorder(bus: &Bus) {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let alive = bus.alive_services(Duration::from_millis(300)).unwrap();
+        if alive.iter().any(|s| s == "recorder") {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the recorder never came up");
+    }
+    std::thread::sleep(Duration::from_millis(300));
+}
+
+fn stop_gracefully(child: &Child) {
+    let status = Command::new("sh")
+        .arg("-c")
+        .arg(format!("kill -INT {}", child.id()))
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+/// Messages per load stream as read from `path`, in file order.
+fn read_per_stream(path: &Path, cell: &str) -> (Vec<Vec<Vec<u8>>>, comanip_recorder::ReadOutcome) {
+    let log = Log::open(path).unwrap();
+    let mut got: Vec<Vec<Vec<u8>>> = vec![Vec::new(); LOAD_STREAMS.len()];
+    let outcome = log
+        .for_each(|m| {
+            let i = LOAD_STREAMS
+                .iter()
+                .position(|s| m.channel.topic == format!("/comanip/{cell}/{}", s.name))
+                .unwrap_or_else(|| panic!("unexpected channel {}", m.channel.topic));
+            got[i].push(m.data.to_vec());
+            Ok(())
+        })
+        .unwrap();
+    (got, outcome)
+}
+
+#[test]
+fn records_eight_streams_at_1khz_for_30_s_exactly_as_published() {
+    let cell = format!("rec{}", std::process::id());
+    let (bus, endpoint) = listening_bus(&cell);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cell.mcap");
+    let mut recorder = spawn_recorder(&endpoint, &cell, &out);
+    wait_for_recorder(&bus);
+
+    let sent: LoadSent = publish_load(&bus, 1000.0, 30.0, true, &Shutdown::new()).unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let child = recorder.0.take().unwrap();
+    stop_gracefully(&child);
+    let output = child.wait_with_output().unwrap();
+    assert!(output.status.success(), "comanip record failed: {:?}", output.status);
+    let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let total: u64 = sent.sent.iter().sum();
+    eprintln!(
+        "published {total} in {:.2} s ({} late ticks); recorder: received {} written {} dropped {}",
+        sent.wall_s, sent.late_ticks, report["received"], report["written"], report["dropped"]
+    );
+    assert!(total >= 8 * 29_000, "the publisher only managed {total} messages");
+    assert_eq!(report["dropped"], 0, "{report}");
+    assert_eq!(report["unknown"], 0, "{report}");
+    assert_eq!(report["written"].as_u64(), Some(total), "{report}");
+
+    let (got, outcome) = read_per_stream(&out, &cell);
+    assert!(outcome.complete && outcome.stopped.is_none(), "{outcome:?}");
+    for (i, stream) in LOAD_STREAMS.iter().enumerate() {
+        assert_eq!(got[i].len(), sent.payloads[i].len(), "{}: count", stream.name);
+        let bytes_got: usize = got[i].iter().map(Vec::len).sum();
+        let bytes_sent: usize = sent.payloads[i].iter().map(Vec::len).sum();
+        assert_eq!(bytes_got, bytes_sent, "{}: bytes", stream.name);
+        assert!(got[i] == sent.payloads[i], "{}: content or order differs", stream.name);
+    }
+    if let Ok(keep) = std::env::var("COMANIP_KEEP_RECORDING") {
+        std::fs::copy(&out, keep).unwrap();
+    }
+}
+
+/// Counts the messages of every complete chunk record in the file, independently of the message stream.
+fn messages_in_complete_chunks(bytes: &[u8]) -> u64 {
+    let mut n = 0u64;
+    let records = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).unwrap();
+    for record in records {
+        match record {
+            Ok(mcap::records::Record::Chunk { header, data }) => {
+                for inner in mcap::read::ChunkReader::new(header, &data).unwrap() {
+                    if let mcap::records::Record::Message { .. } = inner.unwrap() {
+                        n += 1;
+                    }
+                }
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    n
+}
+
+#[test]
+fn a_sigkilled_recorder_leaves_its_complete_chunks_and_recover_makes_the_file_whole() {
+    let cell = format!("kill{}", std::process::id());
+    let (bus, endpoint) = listening_bus(&cell);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("killed.mcap");
+    let mut recorder = spawn_recorder(&endpoint, &cell, &out);
+    wait_for_recorder(&bus);
+
+    let stop = Shutdown::new();
+    let publisher = {
+        let (bus, stop) = (bus.clone(), stop.clone());
+        std::thread::spawn(move || publish_load(&bus, 1000.0, 60.0, true, &stop).unwrap())
+    };
+    std::thread::sleep(Duration::from_millis(3500));
+    // SIGKILL while messages still arrive: the open chunk is lost, the closed ones must not be.
+    let mut child = recorder.0.take().unwrap();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    stop.trigger();
+    let sent = publisher.join().unwrap();
+
+    let bytes = std::fs::read(&out).unwrap();
+    let log = Log::open(&out).unwrap();
+    assert!(!log.is_complete(), "a killed recorder cannot have written the summary");
+    let (got, outcome) = read_per_stream(&out, &cell);
+    // Chunks close every second, so at least two seconds of the three and a half survive.
+    let read: usize = got.iter().map(Vec::len).sum();
+    eprintln!("killed after 3.5 s: {read} messages in complete chunks, reading stopped: {:?}", outcome.stopped);
+    assert!(read >= 8 * 1500, "only {read} messages survived");
+    assert_eq!(read as u64, messages_in_complete_chunks(&bytes), "every complete chunk reads back");
+    // What survived is exactly what was published, from the start, in order.
+    for (i, stream) in LOAD_STREAMS.iter().enumerate() {
+        let n = got[i].len();
+        assert!(n > 0 && n <= sent.payloads[i].len(), "{}: {n}", stream.name);
+        assert!(got[i][..] == sent.payloads[i][..n], "{}: differs from what was published", stream.name);
+    }
+
+    let fixed = dir.path().join("fixed.mcap");
+    let status = Command::new(comanip_binary())
+        .args(["mcap", "recover"])
+        .arg(&out)
+        .arg("--out")
+        .arg(&fixed)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let fixed_log = Log::open(&fixed).unwrap();
+    assert!(fixed_log.is_complete());
+    let (again, outcome) = read_per_stream(&fixed, &cell);
+    assert!(outcome.complete && outcome.stopped.is_none());
+    assert_eq!(again, got);
+    let info = comanip_recorder::info(&fixed).unwrap();
+    assert_eq!(info.messages as usize, read);
+    if let Ok(keep) = std::env::var("COMANIP_KEEP_RECOVERED") {
+        std::fs::copy(&fixed, keep).unwrap();
+    }
+}
