@@ -183,7 +183,8 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.05).max(1e-6 + lo.abs() * 0.05);
+    // A constant series gets a visible band around it rather than a range of rounding noise.
+    let pad = if hi - lo < 1e-9 { (lo.abs() * 0.1).max(1.0) } else { (hi - lo) * 0.05 };
     (lo - pad, hi + pad)
 }
 
@@ -197,7 +198,7 @@ fn xyz_panel(
     names: [&str; 3],
 ) -> Result<(), Error> {
     let data = decimate(series);
-    let (t_end, _) = (data.last().map_or(1.0, |p| p.0.max(1e-3)), 0);
+    let t_end = data.last().map_or(1.0, |p| p.0.max(1e-3));
     let (lo, hi) = range(data.iter().flat_map(|p| p.1));
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 20))

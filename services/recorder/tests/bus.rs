@@ -55,4 +55,7 @@ fn records_what_is_published_and_skips_unknown_keys() {
     })
     .unwrap();
     assert_eq!(got, sent.payloads);
+    if let Ok(keep) = std::env::var("COMANIP_KEEP_MCAP") {
+        std::fs::copy(&path, keep).unwrap();
+    }
 }
