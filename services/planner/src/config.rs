@@ -58,8 +58,8 @@ pub struct Config {
     pub initial_damping: f64,
     /// Latency assumed before the first measurement, s. Default 0.002, in [0, max_lookahead_s].
     pub initial_latency_s: f64,
-    /// Weight of the newest measurement in the latency estimate (exponential average). Default 0.2, in (0, 1].
-    pub latency_smoothing: f64,
+    /// Number of recent latency measurements whose interquartile mean is the estimate. Default 15, in 1..=64.
+    pub latency_window: usize,
     /// Delay the planner cannot measure, added to the lookahead (for example the plan's one-way transport to the
     /// driver when it runs elsewhere), s. Default 0, in [0, 0.5].
     pub extra_latency_s: f64,
@@ -92,7 +92,7 @@ impl Default for Config {
             initial_mass: 10.0,
             initial_damping: 800.0,
             initial_latency_s: 0.002,
-            latency_smoothing: 0.2,
+            latency_window: 15,
             extra_latency_s: 0.0,
             max_lookahead_s: 0.1,
             prediction_substep_s: 0.001,
@@ -190,8 +190,13 @@ impl Config {
             v >= 0.0 && v <= self.max_lookahead_s,
             "in [0, max_lookahead_s] s",
         )?;
-        let v = self.latency_smoothing;
-        check("latency_smoothing", v, v > 0.0 && v <= 1.0, "in (0, 1]")?;
+        let n = self.latency_window;
+        check(
+            "latency_window",
+            n as f64,
+            (1..=crate::predict::MAX_LATENCY_WINDOW).contains(&n),
+            "in 1..=64",
+        )?;
         let v = self.extra_latency_s;
         check("extra_latency_s", v, (0.0..=0.5).contains(&v), "in [0, 0.5] s")?;
         let v = self.prediction_substep_s;

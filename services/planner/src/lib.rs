@@ -10,8 +10,8 @@
 //!   [`ImpedancePlan`](comanip_protocol::msgs::ImpedancePlan) per solve, validated before it is sent.
 //!
 //! Each iteration takes the newest robot state and predicts it forward by the planner's own latency
-//! ([`LatencyEstimator`]: the robot time that passed between a state's stamp and the publication of the plan made
-//! from it, measured on every plan) with the admittance dynamics of the models crate, the impedance rendered now
+//! ([`LatencyEstimator`]: the robot time ([`RobotClock`]) that passed between a state's stamp and the publication of the plan made
+//! from it, the interquartile mean of the recent measurements) with the admittance dynamics of the models crate, the impedance rendered now
 //! and the measured force ([`predict_state`]). The MPC plans from that predicted state, and the plan's stamp is
 //! the time the prediction is for: the time step 0 applies. A planner on another machine with a few
 //! milliseconds of delay therefore still plans for "now". The library warm-starts each solve from the previous
@@ -30,4 +30,4 @@ mod predict;
 pub use config::{Config, ConfigError};
 pub use node::{Error, PlannerCounters, run, run_counted};
 pub use plan_msg::{PlanContext, PlanMessage, solver_status};
-pub use predict::{LatencyEstimator, predict_state};
+pub use predict::{LatencyEstimator, MAX_LATENCY_WINDOW, RobotClock, predict_state};

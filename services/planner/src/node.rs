@@ -3,7 +3,7 @@
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
-use comanip_bus::{Bus, BusError, Shutdown};
+use comanip_bus::{Bus, BusError, Shutdown, wall_clock_ns};
 use comanip_models::{GpError, ModelSet};
 use comanip_mpc::{Planner, PlannerError, PlannerInput, PlannerModel, SolveStatus};
 use comanip_protocol::Validate;
@@ -13,7 +13,7 @@ use comanip_protocol::streams;
 
 use crate::config::{Config, ConfigError};
 use crate::plan_msg::{PlanContext, PlanMessage};
-use crate::predict::{LatencyEstimator, predict_state};
+use crate::predict::{LatencyEstimator, RobotClock, predict_state};
 
 /// Why the planner service could not start.
 #[derive(Debug, thiserror::Error)]
@@ -72,8 +72,8 @@ pub struct PlannerCounters {
     pub solve_time_sum_s: f64,
 }
 
-/// Newest robot state: stamp (ns), position (m), linear velocity (m/s).
-type StateSlot = Option<(u64, [f64; 3], [f64; 3])>;
+/// Newest robot state: stamp (ns), position (m), linear velocity (m/s), wall-clock receive time (ns).
+type StateSlot = Option<(u64, [f64; 3], [f64; 3], u64)>;
 /// Newest force on the tool: stamp (ns), force (N).
 type ForceSlot = Option<(u64, [f64; 3])>;
 /// Newest rendered impedance: stamp (ns), mass, damping, force reference (translational).
@@ -110,8 +110,9 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
                 let m = &r.message;
                 let t = m.header.stamp.as_nanos();
                 let mut g = slot(&s);
-                if g.is_none_or(|(t0, _, _)| t >= t0) {
-                    *g = Some((t, m.pose.position.to_array(), m.twist.linear.to_array()));
+                if g.is_none_or(|(t0, _, _, _)| t >= t0) {
+                    let (p, v) = (m.pose.position.to_array(), m.twist.linear.to_array());
+                    *g = Some((t, p, v, r.received_ns));
                 }
             })?
         },
@@ -151,9 +152,10 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
     let mut message = PlanMessage::new(&names, "control");
     let mut latency = LatencyEstimator::new(
         config.initial_latency_s,
-        config.latency_smoothing,
+        config.latency_window,
         config.max_lookahead_s,
     );
+    let mut clock = RobotClock::new();
     let mut counters = PlannerCounters::default();
     let mut belief_now = vec![1.0 / modes as f64; modes];
     let mut last_state_stamp: Option<u64> = None;
@@ -170,7 +172,7 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
                 break;
             }
         }
-        let Some((stamp, mut pose, mut velocity)) = *slot(&state) else {
+        let Some((stamp, mut pose, mut velocity, received)) = *slot(&state) else {
             shutdown.wait_timeout(Duration::from_millis(1));
             continue;
         };
@@ -181,6 +183,7 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
         }
         last_state_stamp = Some(stamp);
         last_start = Some(Instant::now());
+        clock.observe(stamp, received);
 
         // The impedance the tool moves with until the plan arrives: the driver's report, else the step of our
         // last plan in effect now, else the configured initial values.
@@ -276,7 +279,9 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
             },
         );
         // The latency of this plan in robot time: how far the robot clock moved while we planned.
-        if let Some((now, _, _)) = *slot(&state) {
+        if let Some((newest, _, _, received)) = *slot(&state) {
+            clock.observe(newest, received);
+            let now = clock.now(newest, received, wall_clock_ns(), ns(config.max_lookahead_s));
             latency.observe(now.saturating_sub(stamp) as f64 * 1e-9);
         }
         if msg.validate().is_err() {

@@ -44,38 +44,60 @@ pub fn predict_state(
     }
 }
 
+/// Most measurements the latency estimate is taken over.
+pub const MAX_LATENCY_WINDOW: usize = 64;
+
 /// The planner's latency in robot time: from a state's stamp to the publication of the plan made from it
-/// (waiting for the state, predicting, solving, building the message). An exponential average of the
-/// measurements, so one slow solve moves it only partly.
+/// (waiting for the state, predicting, solving, building the message). The interquartile mean of the last
+/// `window` measurements (the middle half of them, averaged): one slow solve does not move it, so the next plans
+/// are not stamped far ahead of the robot clock (which a driver refuses) after a single outlier; a lasting change
+/// is followed within about half a window; and measurements that come in two values (the robot clock advances in
+/// whole cycles) average out rather than flip between them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LatencyEstimator {
+    ring: [f64; MAX_LATENCY_WINDOW],
+    window: usize,
+    filled: usize,
+    next: usize,
     estimate_s: f64,
-    smoothing: f64,
     max_s: f64,
     measurements: u64,
 }
 
 impl LatencyEstimator {
-    /// Starts at `initial_s`; each measurement moves the estimate by `smoothing` (in (0, 1]) of the difference;
-    /// the estimate stays within `[0, max_s]`.
-    pub fn new(initial_s: f64, smoothing: f64, max_s: f64) -> Self {
+    /// Starts at `initial_s`; the estimate is the interquartile mean of the last `window`
+    /// (1..=[`MAX_LATENCY_WINDOW`]) measurements, within `[0, max_s]`.
+    pub fn new(initial_s: f64, window: usize, max_s: f64) -> Self {
         let max_s = max_s.max(0.0);
         Self {
+            ring: [0.0; MAX_LATENCY_WINDOW],
+            window: window.clamp(1, MAX_LATENCY_WINDOW),
+            filled: 0,
+            next: 0,
             estimate_s: initial_s.clamp(0.0, max_s),
-            smoothing: smoothing.clamp(f64::MIN_POSITIVE, 1.0),
             max_s,
             measurements: 0,
         }
     }
 
     /// Adds a measured latency (s). Non-finite or negative measurements (a clock going backwards) are ignored.
+    /// Allocation-free (it sorts a copy of the window on the stack).
     pub fn observe(&mut self, latency_s: f64) {
         if !latency_s.is_finite() || latency_s < 0.0 {
             return;
         }
-        let l = latency_s.min(self.max_s);
-        self.estimate_s += self.smoothing * (l - self.estimate_s);
+        self.ring[self.next] = latency_s.min(self.max_s);
+        self.next = (self.next + 1) % self.window;
+        self.filled = (self.filled + 1).min(self.window);
         self.measurements += 1;
+        let mut sorted = self.ring;
+        let v = &mut sorted[..self.filled];
+        v.sort_unstable_by(f64::total_cmp);
+        // The interquartile mean: the middle half of the sorted window, averaged.
+        let n = v.len();
+        let cut = n / 4;
+        let mid = &v[cut..n - cut];
+        self.estimate_s = mid.iter().sum::<f64>() / mid.len() as f64;
     }
 
     /// The current estimate (s).
@@ -86,6 +108,64 @@ impl LatencyEstimator {
     /// Measurements so far.
     pub fn measurements(&self) -> u64 {
         self.measurements
+    }
+}
+
+/// The robot clock as seen from this machine: the newest robot state's stamp, advanced by the wall time since
+/// it was received times the robot's rate (robot seconds per wall second: 1 on a real robot, the speed-up of a
+/// simulation running faster than real time). It lets the planner tell how much robot time its work took even
+/// when no new state has arrived since, instead of rounding the latency down to whole state periods.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotClock {
+    anchor: Option<(u64, u64)>,
+    rate: f64,
+}
+
+/// Wall time between two readings the rate is measured over, ns.
+const RATE_BASELINE_NS: u64 = 20_000_000;
+
+impl Default for RobotClock {
+    fn default() -> Self {
+        Self {
+            anchor: None,
+            rate: 1.0,
+        }
+    }
+}
+
+impl RobotClock {
+    /// A clock at rate 1 until measured.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Records a state stamped `stamp_ns` (robot clock) received at `received_ns` (wall clock).
+    pub fn observe(&mut self, stamp_ns: u64, received_ns: u64) {
+        match self.anchor {
+            Some((s0, w0)) if received_ns >= w0 + RATE_BASELINE_NS && stamp_ns >= s0 => {
+                let rate = (stamp_ns - s0) as f64 / (received_ns - w0) as f64;
+                // Smoothed, and within sane bounds: a stalled or restarted stream must not stop or race the clock.
+                self.rate += 0.2 * (rate.clamp(0.01, 1000.0) - self.rate);
+                self.anchor = Some((stamp_ns, received_ns));
+            }
+            Some((s0, w0)) if stamp_ns < s0 || received_ns < w0 => {
+                self.anchor = Some((stamp_ns, received_ns))
+            }
+            Some(_) => {}
+            None => self.anchor = Some((stamp_ns, received_ns)),
+        }
+    }
+
+    /// Robot seconds per wall second.
+    pub fn rate(&self) -> f64 {
+        self.rate
+    }
+
+    /// The robot time at wall time `wall_ns`, from the newest state (`stamp_ns`, received at `received_ns`),
+    /// extrapolating at most `max_extrapolation_ns` of robot time (a silent stream does not run the clock away).
+    pub fn now(&self, stamp_ns: u64, received_ns: u64, wall_ns: u64, max_extrapolation_ns: u64) -> u64 {
+        let since = wall_ns.saturating_sub(received_ns) as f64 * self.rate;
+        stamp_ns + (since as u64).min(max_extrapolation_ns)
     }
 }
 
@@ -175,24 +255,56 @@ mod tests {
     }
 
     #[test]
-    fn latency_estimate_tracks_and_is_bounded() {
-        let mut l = LatencyEstimator::new(0.002, 0.2, 0.1);
+    fn latency_estimate_is_robust_and_bounded() {
+        let mut l = LatencyEstimator::new(0.002, 8, 0.1);
         assert_eq!(l.estimate_s(), 0.002);
-        for _ in 0..100 {
+        l.observe(0.010);
+        assert_eq!(l.estimate_s(), 0.010);
+        for _ in 0..20 {
             l.observe(0.010);
         }
-        assert!((l.estimate_s() - 0.010).abs() < 1e-9);
-        // One outlier moves it by the smoothing only.
-        l.observe(0.060);
-        assert!((l.estimate_s() - 0.020).abs() < 1e-9);
+        // One slow solve does not move it; a lasting change does, within about half the window.
+        l.observe(0.080);
+        assert!((l.estimate_s() - 0.010).abs() < 1e-15);
+        for _ in 0..6 {
+            l.observe(0.004);
+        }
+        assert!((l.estimate_s() - 0.004).abs() < 1e-15, "{}", l.estimate_s());
+        // Two alternating values average out.
+        for i in 0..8 {
+            l.observe(if i % 2 == 0 { 0.0 } else { 0.010 });
+        }
+        assert!((l.estimate_s() - 0.005).abs() < 1e-15, "{}", l.estimate_s());
         // Bounded, and nonsense is ignored.
-        for _ in 0..100 {
+        for _ in 0..8 {
             l.observe(5.0);
         }
-        assert!((l.estimate_s() - 0.1).abs() < 1e-9);
+        assert_eq!(l.estimate_s(), 0.1);
         let n = l.measurements();
         l.observe(-0.01);
         l.observe(f64::NAN);
         assert_eq!(l.measurements(), n);
+    }
+
+    #[test]
+    fn robot_clock_measures_its_rate_and_extrapolates() {
+        let mut c = RobotClock::new();
+        assert_eq!(c.rate(), 1.0);
+        // A simulation at 10x: 1 ms of robot time every 100 us of wall time.
+        for i in 0..20_000u64 {
+            c.observe(5_000_000_000 + i * 1_000_000, 1_000 + i * 100_000);
+        }
+        assert!((c.rate() - 10.0).abs() < 1e-6, "{}", c.rate());
+        // 300 us of wall time after the newest state: 3 ms of robot time, capped by the extrapolation limit.
+        assert!(
+            c.now(7_000_000_000, 0, 300_000, 100_000_000)
+                .abs_diff(7_003_000_000)
+                < 1_000
+        );
+        assert_eq!(c.now(7_000_000_000, 0, 300_000, 1_000_000), 7_001_000_000);
+        // A restarted stream (time going backwards) re-anchors instead of measuring a negative rate.
+        c.observe(1_000, 1_000_000_000);
+        c.observe(21_000_000, 1_020_000_000);
+        assert!(c.rate() > 1.0 && c.rate() < 10.0);
     }
 }

@@ -57,7 +57,7 @@ fn per_solve_service_work_does_not_allocate() {
         .unwrap()
         .clone();
     msg.fill(&plan, &ctx(0));
-    let mut latency = LatencyEstimator::new(0.002, 0.2, 0.1);
+    let mut latency = LatencyEstimator::new(0.002, 15, 0.1);
     let before = ALLOCS.load(Ordering::SeqCst);
     for i in 1..500u64 {
         let mut pose = [0.5, 0.0, 0.4];

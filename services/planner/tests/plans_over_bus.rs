@@ -260,7 +260,7 @@ fn plans_are_valid_counted_and_stamped_for_their_application_time() {
     );
     assert!(mean_lookahead_ms > 1.0, "{mean_lookahead_ms}");
     assert!(
-        late < 0.7 * lag,
+        late < 0.5 * lag,
         "|arrival - stamp| {late} ms vs state age {lag} ms"
     );
 }
