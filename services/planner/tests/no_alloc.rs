@@ -1,5 +1,5 @@
-//! The planner service's own per-solve work (state prediction, latency estimate, plan message after the first
-//! fill) allocates nothing; the MPC library tests its own solve. One test in this binary: the
+//! The planner service's own per-solve work (state prediction, robot clock, latency estimate, plan message after
+//! the first fill) allocates nothing; the MPC library tests its own solve. One test in this binary: the
 //! counting allocator sees every thread.
 #![allow(unsafe_code)] // A counting global allocator needs `unsafe impl GlobalAlloc`.
 #![allow(clippy::unwrap_used)] // Test fixtures fail loudly.
@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use comanip_models::Integrator;
 use comanip_mpc::{AnalyticModel, Planner, PlannerInput, PlannerModel, PlannerSettings};
-use comanip_planner::{LatencyEstimator, PlanContext, PlanMessage, predict_state};
+use comanip_planner::{LatencyEstimator, PlanContext, PlanMessage, RobotClock, predict_state};
 use comanip_protocol::ros::Time;
 
 struct Counting;
@@ -58,6 +58,7 @@ fn per_solve_service_work_does_not_allocate() {
         .clone();
     msg.fill(&plan, &ctx(0));
     let mut latency = LatencyEstimator::new(0.002, 15, 0.1);
+    let mut clock = RobotClock::new();
     let before = ALLOCS.load(Ordering::SeqCst);
     for i in 1..500u64 {
         let mut pose = [0.5, 0.0, 0.4];
@@ -73,7 +74,9 @@ fn per_solve_service_work_does_not_allocate() {
             latency.estimate_s(),
             0.001,
         );
-        latency.observe(0.003);
+        clock.observe(i * 1_000_000, i * 100_000);
+        let now = clock.now(i * 1_000_000, i * 100_000, i * 100_000 + 50_000, 100_000_000);
+        latency.observe((now - i * 1_000_000) as f64 * 1e-9);
         msg.fill(&plan, &ctx(i));
     }
     let after = ALLOCS.load(Ordering::SeqCst);
