@@ -50,8 +50,8 @@ pub struct Config {
     /// Also add each GP's fitted observation-noise variance (sigma_n^2 of eq. 1): the measured force is a new
     /// observation, whose predictive variance is the latent variance plus that noise. Default true.
     pub include_model_noise: bool,
-    /// A wrench sample more than this after the latest robot state's stamp is not used (the pose it was measured
-    /// at is unknown), s. Default 0.05, in (0, 10].
+    /// A wrench sample whose nearest robot state (the newest at or before it, see `POSE_HISTORY`) is more than
+    /// this away is not used (the pose it was measured at is unknown), s. Default 0.05, in (0, 10].
     pub max_state_age_s: f64,
     /// Wall-clock wait for a wrench sample before checking the shutdown flag again, s. Default 0.1, in
     /// [0.001, 10].

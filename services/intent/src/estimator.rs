@@ -55,6 +55,9 @@ pub enum EstimatorError {
     },
 }
 
+/// Robot states kept to find the pose a force sample was measured at: 64 states, 64 ms at 1 kHz.
+pub const POSE_HISTORY: usize = 64;
+
 /// The pose as a force model takes it: position (m) then the rotation vector (axis times angle, rad) of the
 /// orientation, the shorter way round. A 3-D model reads the first three entries.
 pub fn pose_vector(pose: &Pose) -> [f64; MAX_DIM] {
@@ -83,8 +86,10 @@ pub struct IntentEstimator<M: ForceModel> {
     belief: Belief,
     predictions: Vec<ForcePrediction>,
     log_likelihoods: Vec<f64>,
-    pose: [f64; MAX_DIM],
-    pose_stamp_ns: Option<u64>,
+    /// Recent poses, a ring of `(stamp, pose)`, newest at `(head + len - 1) % POSE_HISTORY`.
+    poses: [(u64, [f64; MAX_DIM]); POSE_HISTORY],
+    poses_len: usize,
+    poses_head: usize,
     max_state_age_ns: u64,
     input_dim: usize,
     output_dim: usize,
@@ -170,8 +175,9 @@ impl<M: ForceModel> IntentEstimator<M> {
             names,
             model_noise,
             belief,
-            pose: [0.0; MAX_DIM],
-            pose_stamp_ns: None,
+            poses: [(0, [0.0; MAX_DIM]); POSE_HISTORY],
+            poses_len: 0,
+            poses_head: 0,
             max_state_age_ns,
             input_dim,
             output_dim,
@@ -210,32 +216,54 @@ impl<M: ForceModel> IntentEstimator<M> {
         }
     }
 
-    /// Records the tool pose measured at `stamp_ns` (the model input: see [`pose_vector`]). An older stamp than
-    /// the one held is ignored (samples may arrive out of order).
+    /// Records the tool pose measured at `stamp_ns` (the model input: see [`pose_vector`]) in the recent-pose
+    /// history. A stamp older than the newest held is ignored (samples may arrive out of order).
     pub fn observe_state(&mut self, stamp_ns: u64, pose: &[f64]) {
-        if self.pose_stamp_ns.is_some_and(|t| stamp_ns < t) {
+        if self.newest_pose().is_some_and(|(t, _)| stamp_ns < t) {
             return;
         }
         if pose.len() < self.input_dim || pose[..self.input_dim].iter().any(|v| !v.is_finite()) {
             return;
         }
-        self.pose[..self.input_dim].copy_from_slice(&pose[..self.input_dim]);
-        self.pose_stamp_ns = Some(stamp_ns);
+        let mut entry = (stamp_ns, [0.0; MAX_DIM]);
+        entry.1[..self.input_dim].copy_from_slice(&pose[..self.input_dim]);
+        if self.poses_len < POSE_HISTORY {
+            self.poses[(self.poses_head + self.poses_len) % POSE_HISTORY] = entry;
+            self.poses_len += 1;
+        } else {
+            self.poses[self.poses_head] = entry;
+            self.poses_head = (self.poses_head + 1) % POSE_HISTORY;
+        }
+    }
+
+    fn newest_pose(&self) -> Option<(u64, [f64; MAX_DIM])> {
+        (self.poses_len > 0).then(|| self.poses[(self.poses_head + self.poses_len - 1) % POSE_HISTORY])
+    }
+
+    /// The pose at the force sample's time: the newest state stamped at or before it (states and forces of one
+    /// instant carry the same stamp), else the oldest held (all newer: the closest in time).
+    fn pose_at(&self, stamp_ns: u64) -> Option<(u64, [f64; MAX_DIM])> {
+        (0..self.poses_len)
+            .rev()
+            .map(|k| self.poses[(self.poses_head + k) % POSE_HISTORY])
+            .find(|(t, _)| *t <= stamp_ns)
+            .or_else(|| (self.poses_len > 0).then(|| self.poses[self.poses_head]))
     }
 
     /// Applies the force sample `wrench` (`[fx, fy, fz, tx, ty, tz]` on the tool, N and N m) measured at
-    /// `stamp_ns` (eq. 12 corrected, through [`Belief::update`]).
+    /// `stamp_ns` (eq. 12 corrected, through [`Belief::update`]), with the models evaluated at the pose of that
+    /// instant.
     pub fn observe_wrench(&mut self, stamp_ns: u64, wrench: &[f64; 6]) -> UpdateOutcome {
-        let Some(pose_stamp) = self.pose_stamp_ns else {
+        let Some((pose_stamp, pose)) = self.pose_at(stamp_ns) else {
             self.log_likelihoods.iter_mut().for_each(|l| *l = 0.0);
             return UpdateOutcome::Skipped(Skip::NoState);
         };
-        if stamp_ns.saturating_sub(pose_stamp) > self.max_state_age_ns {
+        if stamp_ns.abs_diff(pose_stamp) > self.max_state_age_ns {
             self.log_likelihoods.iter_mut().for_each(|l| *l = 0.0);
             return UpdateOutcome::Skipped(Skip::StaleState);
         }
+        let x = &pose[..self.input_dim];
         let force = &wrench[..self.output_dim];
-        let x = &self.pose[..self.input_dim];
         let noise = self.belief.settings().noise_variance;
         let mut finite = true;
         for (n, model) in self.modes.iter().enumerate() {
@@ -321,6 +349,71 @@ mod tests {
         assert_eq!(
             e.observe_wrench(60_000_000, &f),
             UpdateOutcome::Skipped(Skip::StaleState)
+        );
+    }
+
+    /// Pulls +y where x > 0 and -y where x < 0 (mode `sign` +1), or the opposite (-1).
+    #[derive(Debug, Clone)]
+    struct Side(f64);
+
+    impl ForceModel for Side {
+        fn input_dim(&self) -> usize {
+            3
+        }
+        fn output_dim(&self) -> usize {
+            3
+        }
+        fn predict_into(&self, x: &[f64], out: &mut ForcePrediction) {
+            *out = ForcePrediction::zeros(3, 3);
+            out.mean[1] = 10.0 * self.0 * x[0].signum();
+            out.variance[..3].fill(1.0);
+        }
+    }
+
+    #[test]
+    fn the_pose_of_the_force_sample_is_used() {
+        let mut e = IntentEstimator::new(
+            vec![Side(1.0), Side(-1.0)],
+            vec!["a".into(), "b".into()],
+            vec![[0.0; MAX_DIM]; 2],
+            BeliefSettings::default(),
+            0.05,
+        )
+        .unwrap();
+        // The state of t = 1 ms at x > 0, the next one already at x < 0; the force of t = 1 ms pulls +y:
+        // evaluated at its own pose it is mode `a`'s.
+        e.observe_state(1_000_000, &[0.1, 0.0, 0.0]);
+        e.observe_state(2_000_000, &[-0.1, 0.0, 0.0]);
+        assert!(
+            e.observe_wrench(1_000_000, &[0.0, 10.0, 0.0, 0.0, 0.0, 0.0])
+                .updated()
+        );
+        assert!(e.belief().probability(0) > 0.99, "{:?}", e.belief());
+        // A force between two states uses the earlier one; one before every state held uses the oldest.
+        assert!(
+            e.observe_wrench(1_500_000, &[0.0, 10.0, 0.0, 0.0, 0.0, 0.0])
+                .updated()
+        );
+        assert!(e.log_likelihoods()[0] > e.log_likelihoods()[1]);
+        assert!(
+            e.observe_wrench(500_000, &[0.0, 10.0, 0.0, 0.0, 0.0, 0.0])
+                .updated()
+        );
+        assert!(e.log_likelihoods()[0] > e.log_likelihoods()[1]);
+        assert!(
+            e.observe_wrench(2_000_000, &[0.0, 10.0, 0.0, 0.0, 0.0, 0.0])
+                .updated()
+        );
+        assert!(e.log_likelihoods()[1] > e.log_likelihoods()[0]);
+        // The ring keeps the newest POSE_HISTORY states.
+        for i in 0..200u64 {
+            e.observe_state(3_000_000 + i * 1_000_000, &[0.1, 0.0, 0.0]);
+        }
+        assert_eq!(e.poses_len, POSE_HISTORY);
+        assert_eq!(e.newest_pose().unwrap().0, 202_000_000);
+        assert_eq!(
+            e.pose_at(0).unwrap().0,
+            202_000_000 - (POSE_HISTORY as u64 - 1) * 1_000_000
         );
     }
 

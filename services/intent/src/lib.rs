@@ -7,7 +7,7 @@
 //!   [`Belief`](comanip_protocol::msgs::Belief) per wrench sample, stamped with the wrench's time.
 //!
 //! [`IntentEstimator`] is the algorithm with no I/O: for each force sample it predicts every mode's force model at
-//! the latest tool pose and feeds the predictions to [`comanip_models::Belief::update`] (Gaussian likelihood with
+//! the tool pose of the sample's instant (from a short history of robot states) and feeds the predictions to [`comanip_models::Belief::update`] (Gaussian likelihood with
 //! the model's variance plus noise, log space, 3 N gate, floor). It allocates nothing per sample. [`run`] is the
 //! bus wrapper; [`Config`] its settings (the file `services/intent/intent.toml` holds the defaults).
 //!
@@ -22,5 +22,5 @@ mod estimator;
 mod node;
 
 pub use config::{Config, ConfigError};
-pub use estimator::{EstimatorError, IntentEstimator, Skip, UpdateOutcome, pose_vector};
+pub use estimator::{EstimatorError, IntentEstimator, POSE_HISTORY, Skip, UpdateOutcome, pose_vector};
 pub use node::{Error, IntentCounters, run, run_counted};

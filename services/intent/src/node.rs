@@ -1,19 +1,15 @@
 //! The bus wrapper: robot/state and sensing/wrench in, intent/belief out, one belief per wrench sample.
 
-use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 use comanip_bus::{Bus, BusError, Shutdown};
-use comanip_models::{GpError, MAX_DIM, ModelSet};
+use comanip_models::{GpError, ModelSet};
 use comanip_protocol::msgs::Belief as BeliefMsg;
 use comanip_protocol::ros::Header;
 use comanip_protocol::streams;
 
 use crate::config::{Config, ConfigError};
 use crate::estimator::{EstimatorError, IntentEstimator, Skip, UpdateOutcome, pose_vector};
-
-/// A pose (model input) and its stamp, ns.
-type StampedPose = (u64, [f64; MAX_DIM]);
 
 /// Why the intent service could not start.
 #[derive(Debug, thiserror::Error)]
@@ -78,17 +74,9 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<In
     )?;
     let _alive = bus.declare_alive("intent")?;
 
-    // The latest pose, written on zenoh's thread: a copy of plain numbers, no allocation.
-    let latest_pose: Arc<Mutex<Option<StampedPose>>> = Arc::new(Mutex::new(None));
-    let slot = latest_pose.clone();
-    let _state = bus.subscribe(&streams::ROBOT_STATE, move |s| {
-        let stamp = s.message.header.stamp.as_nanos();
-        let pose = pose_vector(&s.message.pose);
-        let mut g = slot.lock().unwrap_or_else(PoisonError::into_inner);
-        if g.is_none_or(|(t, _)| stamp >= t) {
-            *g = Some((stamp, pose));
-        }
-    })?;
+    // Both streams queue; before each force sample every state received so far goes into the pose history, so
+    // the sample is matched with the pose of its own instant even when the loop runs behind.
+    let states = bus.channel(&streams::ROBOT_STATE, 4096)?;
     let wrenches = bus.channel(&streams::SENSING_WRENCH, 4096)?;
     let mut publisher = bus.publisher(&streams::INTENT_BELIEF)?;
 
@@ -107,9 +95,8 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<In
             continue;
         };
         counters.wrench_samples += 1;
-        let pose = *latest_pose.lock().unwrap_or_else(PoisonError::into_inner);
-        if let Some((stamp, pose)) = pose {
-            estimator.observe_state(stamp, &pose);
+        while let Some(s) = states.try_recv() {
+            estimator.observe_state(s.message.header.stamp.as_nanos(), &pose_vector(&s.message.pose));
         }
         let stamp = sample.message.header.stamp;
         let outcome = estimator.observe_wrench(stamp.as_nanos(), &sample.message.wrench.to_array());
