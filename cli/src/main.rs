@@ -47,6 +47,8 @@ enum Command {
     Mcap(cmd::mcap::Args),
     /// PNG figures of a recording: force, mass and damping, belief, velocity spectrum.
     Plot(cmd::plot::Args),
+    /// Draw the cell live in Rerun, or into an .rrd file.
+    Dashboard(cmd::dashboard::Args),
 }
 
 fn main() -> Result<()> {
@@ -65,6 +67,7 @@ fn main() -> Result<()> {
         Command::Info(args) => cmd::info::run(&args),
         Command::Mcap(args) => cmd::mcap::run(&args),
         Command::Plot(args) => cmd::plot::run(&args),
+        Command::Dashboard(args) => cmd::dashboard::run(&cli.connect, &args),
         Command::Demo => {
             anyhow::bail!(
                 "`comanip demo` is not built yet: it needs the services, the simulator and the planner \

@@ -1,6 +1,7 @@
 //! One module per subcommand; each only turns arguments into library calls.
 
 pub mod bench;
+pub mod dashboard;
 pub mod echo;
 pub mod info;
 pub mod mcap;
