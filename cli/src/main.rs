@@ -35,8 +35,12 @@ enum Command {
     Run(cmd::run::Args),
     /// Run the simulated robot, environment and person (the `sim` service with flags instead of a file).
     Sim(cmd::run::SimArgs),
-    /// Run the whole cell with the simulated robot in one process.
-    Demo,
+    /// Run the whole cell with the simulated robot in one process (embedded zenoh, no router needed).
+    Demo(cmd::demo::DemoArgs),
+    /// Record demonstrations: the simulated person guides the tool to each goal at a fixed low impedance.
+    Teach(cmd::demo::TeachArgs),
+    /// Fit the GP model set from recorded demonstrations.
+    Fit(cmd::demo::FitArgs),
     /// Record the cell's streams into an MCAP file (ros2 profile).
     Record(cmd::record::Args),
     /// Publish a recording back onto the bus with its original timing.
@@ -68,11 +72,8 @@ fn main() -> Result<()> {
         Command::Mcap(args) => cmd::mcap::run(&args),
         Command::Plot(args) => cmd::plot::run(&args),
         Command::Dashboard(args) => cmd::dashboard::run(&cli.connect, &args),
-        Command::Demo => {
-            anyhow::bail!(
-                "`comanip demo` is not built yet: it needs the services, the simulator and the planner \
-                 (issue 6). The bus, protocol and tools (router, topics, echo, services, bench bus) work."
-            )
-        }
+        Command::Demo(args) => cmd::demo::demo(&cli.connect, &args),
+        Command::Teach(args) => cmd::demo::teach_cmd(&cli.connect, &args),
+        Command::Fit(args) => cmd::demo::fit_cmd(&args),
     }
 }

@@ -48,6 +48,18 @@ enum Which {
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
     },
+    /// The paper's Table 2 rows: planner solve times along a replay that crosses into contact.
+    Planner {
+        /// A problem file (see mpc/README.md); default the built-in one.
+        #[arg(long)]
+        problem: Option<std::path::PathBuf>,
+        /// Write the built-in problem to this file and exit.
+        #[arg(long)]
+        write_problem: Option<std::path::PathBuf>,
+        /// Solves per row.
+        #[arg(long, default_value_t = 200)]
+        solves: usize,
+    },
     /// (internal) The second process of `bench bus`: answers pings.
     #[command(hide = true)]
     BusPong,
@@ -63,15 +75,24 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
     match args.which {
         Which::Bus { samples } => bus(connect, samples, args.json),
         Which::Gp { queries, fits } => {
-            let settings = comanip_models::GpBenchSettings { queries, fit_repeats: fits };
+            let settings = comanip_models::GpBenchSettings {
+                queries,
+                fit_repeats: fits,
+            };
             print_report(&comanip_models::run_gp_benchmark(&settings)?, args.json)
         }
         Which::Sim { seconds, repeats } => {
-            let config = comanip_sim::BenchConfig { simulated_s: seconds, repeats };
+            let config = comanip_sim::BenchConfig {
+                simulated_s: seconds,
+                repeats,
+            };
             print_report(&comanip_sim::run_bench(&config)?, args.json)
         }
         Which::Record { seconds } => {
-            let options = comanip_recorder::bench::BenchOptions { seconds, ..Default::default() };
+            let options = comanip_recorder::bench::BenchOptions {
+                seconds,
+                ..Default::default()
+            };
             let report = comanip_recorder::bench::run(&options)?;
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
@@ -79,6 +100,25 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
                 print!("{report}");
             }
             Ok(())
+        }
+        Which::Planner {
+            problem,
+            write_problem,
+            solves,
+        } => {
+            if let Some(path) = write_problem {
+                let p = comanip_mpc::builtin_problem(5, 0.045, true)?;
+                comanip_mpc::write_problem(&path, &p)?;
+                eprintln!("wrote {}", path.display());
+                return Ok(());
+            }
+            let problem = problem.map(|p| comanip_mpc::read_problem(&p)).transpose()?;
+            let settings = comanip_mpc::PlannerBenchSettings {
+                problem,
+                solves,
+                ..Default::default()
+            };
+            print_report(&comanip_mpc::run_planner_benchmark(&settings)?, args.json)
         }
         Which::BusPong => {
             let bus = Bus::open(connect)?;

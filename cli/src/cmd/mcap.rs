@@ -28,7 +28,9 @@ enum Which {
 pub fn run(args: &Args) -> Result<()> {
     match &args.which {
         Which::Recover { input, out, json } => {
-            let out = out.clone().unwrap_or_else(|| comanip_recorder::recovered_path(input));
+            let out = out
+                .clone()
+                .unwrap_or_else(|| comanip_recorder::recovered_path(input));
             let report = comanip_recorder::recover(input, &out)?;
             if *json {
                 println!("{}", serde_json::to_string_pretty(&report)?);

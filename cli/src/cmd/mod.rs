@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod dashboard;
+pub mod demo;
 pub mod echo;
 pub mod info;
 pub mod mcap;

@@ -38,7 +38,9 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
     };
     config.validate()?;
     let duration = match args.duration {
-        Some(s) if !(s > 0.0 && s.is_finite()) => bail!("--duration {s}: must be a positive number of seconds"),
+        Some(s) if !(s > 0.0 && s.is_finite()) => {
+            bail!("--duration {s}: must be a positive number of seconds")
+        }
         Some(s) => Some(Duration::from_secs_f64(s)),
         None => None,
     };

@@ -10,6 +10,20 @@ use comanip_bus::{Bus, ConnectArgs, Shutdown};
 pub enum Service {
     /// The simulated robot, environment and person.
     Sim,
+    /// F/T taring, gravity compensation, filtering, control frame.
+    Sensing,
+    /// Belief over the human's goals.
+    Intent,
+    /// Human arm joint torques and manipulability.
+    Ergonomics,
+    /// The GP-MPC impedance planner.
+    Planner,
+    /// The 1 kHz admittance driver (the only one that commands the robot).
+    Driver,
+    /// The MCAP recorder.
+    Recorder,
+    /// The Rerun dashboard.
+    Dashboard,
 }
 
 #[derive(Debug, clap::Args)]
@@ -55,8 +69,55 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
                 Some(path) => comanip_sim_node::Config::load(path)?,
                 None => comanip_sim_node::Config::default(),
             };
-            sim_report(comanip_sim_node::run(&bus, &config, &shutdown)?)
+            sim_report(comanip_sim_node::run(&bus, &config, &shutdown)?)?
         }
+        Service::Sensing => comanip_sensing::run(
+            &bus,
+            &load(&args.config, comanip_sensing::Config::load)?,
+            &shutdown,
+        )?,
+        Service::Intent => comanip_intent::run(
+            &bus,
+            &load(&args.config, comanip_intent::Config::load)?,
+            &shutdown,
+        )?,
+        Service::Ergonomics => comanip_ergonomics::run(
+            &bus,
+            &load(&args.config, comanip_ergonomics::Config::load)?,
+            &shutdown,
+        )?,
+        Service::Planner => comanip_planner::run(
+            &bus,
+            &load(&args.config, comanip_planner::Config::load)?,
+            &shutdown,
+        )?,
+        Service::Driver => comanip_driver::run(
+            &bus,
+            &load(&args.config, comanip_driver::Config::load)?,
+            &shutdown,
+        )?,
+        Service::Recorder => comanip_recorder::run(
+            &bus,
+            &load(&args.config, comanip_recorder::Config::load)?,
+            &shutdown,
+        )?,
+        Service::Dashboard => comanip_dashboard::run(
+            &bus,
+            &load(&args.config, comanip_dashboard::Config::load)?,
+            &shutdown,
+        )?,
+    }
+    Ok(())
+}
+
+/// The config at `path`, or the service's defaults without one.
+fn load<C: Default, E: std::error::Error + Send + Sync + 'static>(
+    path: &Option<PathBuf>,
+    load: fn(&std::path::Path) -> Result<C, E>,
+) -> Result<C> {
+    match path {
+        Some(p) => load(p).with_context(|| format!("config {}", p.display())),
+        None => Ok(C::default()),
     }
 }
 

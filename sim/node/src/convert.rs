@@ -29,11 +29,17 @@ pub fn robot_state(state: &sim::RobotState, stamp: Time, sequence: u64) -> Robot
 
 /// The raw F/T reading as a protocol message.
 pub fn ft_raw(ft: &[f64; 6], stamp: Time) -> WrenchStamped {
-    WrenchStamped { header: Header::new(stamp, SENSOR_FRAME), wrench: Wrench::from_array(*ft) }
+    WrenchStamped {
+        header: Header::new(stamp, SENSOR_FRAME),
+        wrench: Wrench::from_array(*ft),
+    }
 }
 
 fn wrench(force: [f64; 3], torque: [f64; 3]) -> Wrench {
-    Wrench { force: Vector3::from_array(force), torque: Vector3::from_array(torque) }
+    Wrench {
+        force: Vector3::from_array(force),
+        torque: Vector3::from_array(torque),
+    }
 }
 
 /// The ground truth as a protocol message.

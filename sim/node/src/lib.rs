@@ -17,4 +17,4 @@
 pub mod convert;
 mod node;
 
-pub use node::{Config, Error, SimReport, run};
+pub use node::{Config, Error, SimReport, run, run_scenario};

@@ -31,6 +31,9 @@ pub struct Config {
     /// In lockstep, the longest wall time to wait for the command answering a step, ms; after it the sim steps
     /// with the last command and counts a late command. Default 50, range (0, 10000].
     pub lockstep_timeout_ms: f64,
+    /// In lockstep, run at most this many times faster than real time (so services that plan on the wall clock,
+    /// like the MPC, keep up); none: as fast as the cell answers. Range (0, 1000].
+    pub max_speed: Option<f64>,
     /// Keep running (holding the last state, publishing nothing new) after the scenario ends, until shut
     /// down, instead of returning. Default false.
     pub linger: bool,
@@ -44,6 +47,7 @@ impl Default for Config {
             realtime: false,
             duration_s: None,
             lockstep_timeout_ms: 50.0,
+            max_speed: None,
             linger: false,
         }
     }
@@ -86,7 +90,8 @@ impl Config {
 
     /// Reads, parses and validates a TOML config file.
     pub fn load(path: &std::path::Path) -> Result<Self, Error> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Parse(format!("{}: {e}", path.display())))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::Parse(format!("{}: {e}", path.display())))?;
         Self::from_toml_str(&text)
     }
 
@@ -95,7 +100,20 @@ impl Config {
         if let Some(d) = self.duration_s
             && !(d > 0.0 && d <= 3600.0)
         {
-            return Err(Error::Config { key: "duration_s", value: d.to_string(), allowed: "must be in (0, 3600] s" });
+            return Err(Error::Config {
+                key: "duration_s",
+                value: d.to_string(),
+                allowed: "must be in (0, 3600] s",
+            });
+        }
+        if let Some(v) = self.max_speed
+            && !(v > 0.0 && v <= 1000.0)
+        {
+            return Err(Error::Config {
+                key: "max_speed",
+                value: v.to_string(),
+                allowed: "must be in (0, 1000]",
+            });
         }
         let t = self.lockstep_timeout_ms;
         if !(t > 0.0 && t <= 10_000.0) {
@@ -142,7 +160,19 @@ pub struct SimReport {
 /// Runs the scenario on the bus until it ends (or `shutdown`). See the crate docs for lockstep and real time.
 pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<SimReport, Error> {
     config.validate()?;
-    let scenario = config.load_scenario()?;
+    run_scenario(bus, config.load_scenario()?, config, shutdown)
+}
+
+/// Like [`run`], with a scenario given as a value (teach varies the bundled ones); `config.scenario` and
+/// `config.seed` are ignored.
+pub fn run_scenario(
+    bus: &Bus,
+    scenario: Scenario,
+    config: &Config,
+    shutdown: &Shutdown,
+) -> Result<SimReport, Error> {
+    config.validate()?;
+    scenario.validate()?;
     let duration_s = config.duration_s.unwrap_or(scenario.duration_s);
     let mut sim = Sim::new(scenario)?;
     let _alive = bus.declare_alive("sim")?;
@@ -172,7 +202,11 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<SimReport,
                 commands.try_recv()
             } else {
                 let left = deadline.saturating_duration_since(Instant::now());
-                if answered || left.is_zero() { commands.try_recv() } else { commands.recv_timeout(left) }
+                if answered || left.is_zero() {
+                    commands.try_recv()
+                } else {
+                    commands.recv_timeout(left)
+                }
             };
             let Some(cmd) = next else { break };
             received.fetch_add(1, Ordering::Relaxed);
@@ -190,6 +224,13 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<SimReport,
         }
         if config.realtime {
             pacer.wait();
+        } else if let Some(speed) = config.max_speed {
+            let due = start + Duration::from_secs_f64(sim.time_s() / speed);
+            if let Some(ahead) = due.checked_duration_since(Instant::now())
+                && ahead > Duration::from_millis(1)
+            {
+                std::thread::sleep(ahead);
+            }
         }
         let out = sim.step(&last);
         report.steps += 1;

@@ -1,0 +1,30 @@
+//! The whole cell wired together, for `comanip demo`, `comanip teach` and `comanip fit`.
+//!
+//! - [`run_cell`]: every service of a cell on its own thread over one bus (the demo's embedded zenoh session),
+//!   the sim as the robot, optionally the recorder, until the scenario ends; returns a [`CellReport`].
+//! - [`Monitor`]: subscribes to truth, belief, plans and driver status and condenses a run into a [`Summary`]
+//!   (belief over time and time to the true goal, peak and RMS force, contact losses, MPC rate, loop timing,
+//!   faults). The end-to-end tests use it on cells whose services run in separate processes.
+//! - [`teach`] and [`fit`]: the simulated person demonstrates each goal with the driver at a fixed low impedance;
+//!   the recordings become a GP [`comanip_models::ModelSet`].
+//! - [`bundled_model`]: the model sets shipped for the bundled scenarios (made by `teach` + `fit`).
+#![deny(missing_docs)]
+
+mod cell;
+mod monitor;
+mod teach;
+
+pub use cell::{CellError, CellOptions, CellReport, LiveStatus, run_cell};
+pub use monitor::{BeliefSample, GoalSegment, Monitor, Summary};
+pub use teach::{
+    DemoFile, FitDimReport, FitModeReport, FitReport, TeachReport, demo_scenario, fit, load_demonstration,
+    teach,
+};
+
+/// The GP model set shipped for a bundled scenario, as model-file JSON, if there is one.
+pub fn bundled_model(scenario: &str) -> Option<&'static str> {
+    match scenario {
+        "peg-in-hole" => Some(include_str!("../models/peg-in-hole.json")),
+        _ => None,
+    }
+}
