@@ -32,8 +32,9 @@ impl Shutdown {
     pub fn wait_timeout(&self, timeout: Duration) -> bool {
         let (lock, cvar) = &*self.inner;
         let guard = lock.lock().unwrap_or_else(PoisonError::into_inner);
-        let (guard, _) =
-            cvar.wait_timeout_while(guard, timeout, |set| !*set).unwrap_or_else(PoisonError::into_inner);
+        let (guard, _) = cvar
+            .wait_timeout_while(guard, timeout, |set| !*set)
+            .unwrap_or_else(PoisonError::into_inner);
         *guard
     }
 
@@ -41,6 +42,8 @@ impl Shutdown {
     pub fn wait(&self) {
         let (lock, cvar) = &*self.inner;
         let guard = lock.lock().unwrap_or_else(PoisonError::into_inner);
-        let _guard = cvar.wait_while(guard, |set| !*set).unwrap_or_else(PoisonError::into_inner);
+        let _guard = cvar
+            .wait_while(guard, |set| !*set)
+            .unwrap_or_else(PoisonError::into_inner);
     }
 }

@@ -53,8 +53,9 @@ pub use dynamics::{
 };
 pub use force_model::{ForceModel, ForcePrediction, MAX_DIM};
 pub use gp::{
-    Demonstration, FitSettings, GpBenchReport, GpBenchSettings, GpError, GpForceModel, HingeSide, Hyperparameters,
-    MAX_TRAINING_POINTS, MODEL_FILE_VERSION, MeanFunction, MeanSpec, ModelSet, NllData, NllValue, Priors,
-    ScalarGp, SplitMix64, Subsampling, SyntheticContact, fit_dimension, fit_mode, negative_log_likelihood,
-    negative_log_likelihood_profiled, run_gp_benchmark, se_ard_kernel, subsample_even, subsample_greedy_variance,
+    Demonstration, FitSettings, GpBenchReport, GpBenchSettings, GpError, GpForceModel, HingeSide,
+    Hyperparameters, MAX_TRAINING_POINTS, MODEL_FILE_VERSION, MeanFunction, MeanSpec, ModelSet, NllData,
+    NllValue, Priors, ScalarGp, SplitMix64, Subsampling, SyntheticContact, fit_dimension, fit_mode,
+    negative_log_likelihood, negative_log_likelihood_profiled, run_gp_benchmark, se_ard_kernel,
+    subsample_even, subsample_greedy_variance,
 };
