@@ -29,7 +29,11 @@ fn comanip_binary() -> PathBuf {
 }
 
 fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// A bus listening on a fresh port for cell `cell`, and the `-e` endpoint for children.
@@ -58,7 +62,17 @@ impl Drop for Recorder {
 
 fn spawn_recorder(endpoint: &str, cell: &str, out: &Path) -> Recorder {
     let child = Command::new(comanip_binary())
-        .args(["-e", endpoint, "--cfg", "listen/endpoints:[]", "--cell", cell, "record", "--json", "--out"])
+        .args([
+            "-e",
+            endpoint,
+            "--cfg",
+            "listen/endpoints:[]",
+            "--cell",
+            cell,
+            "record",
+            "--json",
+            "--out",
+        ])
         .arg(out)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -121,7 +135,11 @@ fn records_eight_streams_at_1khz_for_30_s_exactly_as_published() {
     let child = recorder.0.take().unwrap();
     stop_gracefully(&child);
     let output = child.wait_with_output().unwrap();
-    assert!(output.status.success(), "comanip record failed: {:?}", output.status);
+    assert!(
+        output.status.success(),
+        "comanip record failed: {:?}",
+        output.status
+    );
     let report: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     let total: u64 = sent.sent.iter().sum();
     eprintln!(
@@ -140,7 +158,11 @@ fn records_eight_streams_at_1khz_for_30_s_exactly_as_published() {
         let bytes_got: usize = got[i].iter().map(Vec::len).sum();
         let bytes_sent: usize = sent.payloads[i].iter().map(Vec::len).sum();
         assert_eq!(bytes_got, bytes_sent, "{}: bytes", stream.name);
-        assert!(got[i] == sent.payloads[i], "{}: content or order differs", stream.name);
+        assert!(
+            got[i] == sent.payloads[i],
+            "{}: content or order differs",
+            stream.name
+        );
     }
     if let Ok(keep) = std::env::var("COMANIP_KEEP_RECORDING") {
         std::fs::copy(&out, keep).unwrap();
@@ -150,7 +172,9 @@ fn records_eight_streams_at_1khz_for_30_s_exactly_as_published() {
 /// Counts the messages of every complete chunk record in the file, independently of the message stream.
 fn messages_in_complete_chunks(bytes: &[u8]) -> u64 {
     let mut n = 0u64;
-    let records = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).unwrap();
+    let records =
+        mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap();
     for record in records {
         match record {
             Ok(mcap::records::Record::Chunk { header, data }) => {
@@ -191,18 +215,32 @@ fn a_sigkilled_recorder_leaves_its_complete_chunks_and_recover_makes_the_file_wh
 
     let bytes = std::fs::read(&out).unwrap();
     let log = Log::open(&out).unwrap();
-    assert!(!log.is_complete(), "a killed recorder cannot have written the summary");
+    assert!(
+        !log.is_complete(),
+        "a killed recorder cannot have written the summary"
+    );
     let (got, outcome) = read_per_stream(&out, &cell);
     // Chunks close every second, so at least two seconds of the three and a half survive.
     let read: usize = got.iter().map(Vec::len).sum();
-    eprintln!("killed after 3.5 s: {read} messages in complete chunks, reading stopped: {:?}", outcome.stopped);
+    eprintln!(
+        "killed after 3.5 s: {read} messages in complete chunks, reading stopped: {:?}",
+        outcome.stopped
+    );
     assert!(read >= 8 * 1500, "only {read} messages survived");
-    assert_eq!(read as u64, messages_in_complete_chunks(&bytes), "every complete chunk reads back");
+    assert_eq!(
+        read as u64,
+        messages_in_complete_chunks(&bytes),
+        "every complete chunk reads back"
+    );
     // What survived is exactly what was published, from the start, in order.
     for (i, stream) in LOAD_STREAMS.iter().enumerate() {
         let n = got[i].len();
         assert!(n > 0 && n <= sent.payloads[i].len(), "{}: {n}", stream.name);
-        assert!(got[i][..] == sent.payloads[i][..n], "{}: differs from what was published", stream.name);
+        assert!(
+            got[i][..] == sent.payloads[i][..n],
+            "{}: differs from what was published",
+            stream.name
+        );
     }
 
     let fixed = dir.path().join("fixed.mcap");

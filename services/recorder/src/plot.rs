@@ -184,7 +184,11 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
         return (0.0, 1.0);
     }
     // A constant series gets a visible band around it rather than a range of rounding noise.
-    let pad = if hi - lo < 1e-9 { (lo.abs() * 0.1).max(1.0) } else { (hi - lo) * 0.05 };
+    let pad = if hi - lo < 1e-9 {
+        (lo.abs() * 0.1).max(1.0)
+    } else {
+        (hi - lo) * 0.05
+    };
     (lo - pad, hi + pad)
 }
 
