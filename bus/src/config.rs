@@ -33,15 +33,14 @@ impl Mode {
 
 /// Connection flags, flattened into every comanip command (`#[command(flatten)]`).
 ///
-/// Precedence: the zenoh JSON5 file given by `--config` (or, without one, comanip's defaults), then `--mode`,
+/// Precedence: the zenoh JSON5 file given by `--zenoh-config` (or, without one, comanip's defaults), then `--mode`,
 /// `--connect`, `--listen`, `--multicast`, then each `--cfg KEY:VALUE` in order.
 #[derive(Debug, Clone, Default, Args)]
 pub struct ConnectArgs {
     /// A zenoh configuration file (JSON5). Without one: a peer on loopback, multicast scouting off, connecting
     /// to the cell router at tcp/127.0.0.1:7447 when it runs.
     #[arg(
-        short = 'c',
-        long = "config",
+        long = "zenoh-config",
         env = "COMANIP_ZENOH_CONFIG",
         value_name = "FILE",
         global = true

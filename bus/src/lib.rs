@@ -1,6 +1,6 @@
 //! Typed Zenoh publish/subscribe for comanip's streams: the one bus layer every service uses.
 //!
-//! - [`ConnectArgs`]: the connection flags every comanip command shares (`--config`, `-m`, `-e`, `-l`, `--cfg`,
+//! - [`ConnectArgs`]: the connection flags every comanip command shares (`--zenoh-config`, `-m`, `-e`, `-l`, `--cfg`,
 //!   `--cell`), as in zenoh's examples, also read from `COMANIP_*` environment variables. The default is an
 //!   embedded peer on loopback with multicast scouting off, which connects to a cell router on
 //!   `tcp/127.0.0.1:7447` when one runs (`comanip router`) and otherwise talks only within its own process.

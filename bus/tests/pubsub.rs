@@ -1,5 +1,6 @@
 //! Two sessions on loopback exchange typed messages; bad samples are counted and dropped, and the subscriber
 //! goes on receiving; liveliness tokens come and go.
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] functions may unwrap too
 
 use std::net::TcpListener;
 use std::time::{Duration, Instant};

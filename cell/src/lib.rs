@@ -17,8 +17,8 @@ mod teach;
 pub use cell::{CellError, CellOptions, CellReport, LiveStatus, run_cell};
 pub use monitor::{BeliefSample, GoalSegment, Monitor, Summary};
 pub use teach::{
-    DemoFile, FitDimReport, FitModeReport, FitReport, TeachReport, demo_scenario, fit, load_demonstration,
-    teach,
+    DemoFile, FitDimReport, FitModeReport, FitReport, PoseForce, TeachReport, TeachSettings, demo_scenario,
+    fit, load_demonstration, teach,
 };
 
 /// The GP model set shipped for a bundled scenario, as model-file JSON, if there is one.

@@ -73,20 +73,33 @@ pub fn demo_scenario(
     s
 }
 
-/// Records `demos` demonstrations of every goal of `scenario` into `out_dir` as `<goal>-<k>.mcap`.
+/// One pose (x, y, z) and the force (x, y, z) measured there.
+pub type PoseForce = ([f64; 3], [f64; 3]);
+
+/// How many demonstrations `teach` records, how long each is, and where they go.
+#[derive(Debug, Clone)]
+pub struct TeachSettings {
+    /// Demonstrations per goal.
+    pub demos: usize,
+    /// Simulated seconds per demonstration (at most the scenario's duration).
+    pub duration_s: f64,
+    /// Directory for the `<goal>-<k>.mcap` recordings.
+    pub out_dir: PathBuf,
+}
+
+/// Records `settings.demos` demonstrations of every goal of `scenario` as `<goal>-<k>.mcap`.
 ///
 /// The driver renders a fixed low impedance (`driver`'s safe impedance; no planner runs), as a person
 /// teaching the robot by hand would have it.
 pub fn teach(
     bus: &Bus,
     scenario: &Scenario,
-    demos: usize,
-    duration_s: f64,
+    settings: &TeachSettings,
     base: &CellOptions,
-    out_dir: &Path,
     shutdown: &Shutdown,
     progress: &mut dyn FnMut(&str),
 ) -> Result<TeachReport, CellError> {
+    let (demos, duration_s, out_dir) = (settings.demos, settings.duration_s, settings.out_dir.as_path());
     std::fs::create_dir_all(out_dir).map_err(|e| err("teach", format!("{}: {e}", out_dir.display())))?;
     let mut report = TeachReport::default();
     let goals: Vec<String> = scenario.person.goals.iter().map(|g| g.name.clone()).collect();
@@ -194,9 +207,10 @@ impl std::fmt::Display for FitReport {
 
 /// Pose (x, y, z) and force (x, y, z) pairs of one recording: each compensated wrench with the latest robot
 /// state at or before its stamp, while the person is acting (force above 1 N or the tool moving).
-pub fn load_demonstration(path: &Path) -> Result<Vec<([f64; 3], [f64; 3])>, CellError> {
+pub fn load_demonstration(path: &Path) -> Result<Vec<PoseForce>, CellError> {
     let log = comanip_recorder::Log::open(path).map_err(|e| err("fit", e))?;
-    let (mut states, mut wrenches): (Vec<(u64, RobotState)>, Vec<(u64, WrenchStamped)>) = (vec![], vec![]);
+    let mut states: Vec<(u64, RobotState)> = Vec::new();
+    let mut wrenches: Vec<(u64, WrenchStamped)> = Vec::new();
     let wrench_suffix = format!("/{}", streams::SENSING_WRENCH.name);
     let state_suffix = format!("/{}", streams::ROBOT_STATE.name);
     log.for_each(|m| {
@@ -247,7 +261,7 @@ pub fn load_demonstration(path: &Path) -> Result<Vec<([f64; 3], [f64; 3])>, Cell
     Ok(out)
 }
 
-fn to_demo(samples: &[([f64; 3], [f64; 3])]) -> Result<Demonstration, CellError> {
+fn to_demo(samples: &[PoseForce]) -> Result<Demonstration, CellError> {
     let mut d = Demonstration::new(3, 3).map_err(|e| err("fit", e))?;
     for (x, f) in samples {
         d.push(x, f).map_err(|e| err("fit", e))?;
@@ -355,7 +369,7 @@ pub fn fit(
     Ok((set, report))
 }
 
-fn held_out(model: &GpForceModel, samples: &[([f64; 3], [f64; 3])]) -> (Vec<f64>, f64) {
+fn held_out(model: &GpForceModel, samples: &[PoseForce]) -> (Vec<f64>, f64) {
     let mut p = ForcePrediction::zeros(3, 3);
     let (mut sq, mut nlpd, mut n) = ([0.0; 3], 0.0, 0usize);
     let noise: Vec<f64> = model

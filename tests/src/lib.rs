@@ -25,7 +25,9 @@ pub fn comanip_bin() -> PathBuf {
 /// `comanip` with the given connection endpoint and cell, ready for more arguments.
 pub fn comanip(endpoint: &str, cell: &str) -> Command {
     let mut c = Command::new(comanip_bin());
-    c.env_remove("COMANIP_CONNECT").env_remove("COMANIP_LISTEN").env_remove("COMANIP_ZENOH_CONFIG");
+    c.env_remove("COMANIP_CONNECT")
+        .env_remove("COMANIP_LISTEN")
+        .env_remove("COMANIP_ZENOH_CONFIG");
     c.args(["--cell", cell, "-e", endpoint]);
     c.stdin(Stdio::null());
     c
@@ -33,7 +35,11 @@ pub fn comanip(endpoint: &str, cell: &str) -> Command {
 
 /// A loopback TCP endpoint on a port that was free a moment ago.
 pub fn free_endpoint() -> String {
-    let port = TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr").port();
+    let port = TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port();
     format!("tcp/127.0.0.1:{port}")
 }
 
@@ -77,7 +83,9 @@ impl Drop for Proc {
 pub fn router() -> (Proc, String) {
     let endpoint = free_endpoint();
     let mut c = Command::new(comanip_bin());
-    c.args(["router", "-l", &endpoint]).stdin(Stdio::null()).stderr(Stdio::null());
+    c.args(["router", "-l", &endpoint])
+        .stdin(Stdio::null())
+        .stderr(Stdio::null());
     let proc = Proc::spawn(&mut c);
     // The router listens within a few ms; connecting peers retry anyway.
     std::thread::sleep(Duration::from_millis(200));

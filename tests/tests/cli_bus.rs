@@ -1,5 +1,6 @@
 //! `comanip echo` prints what another process published; `comanip services` shows a service's liveliness and
 //! stops showing it when the process is killed.
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] functions may unwrap too
 
 use std::io::{BufRead, BufReader};
 use std::process::Stdio;
@@ -12,7 +13,9 @@ fn echo_prints_a_message_another_process_published() {
     let (_router, endpoint) = router();
     let cell = "echo1";
     let mut echo = Proc::spawn(
-        comanip(&endpoint, cell).args(["echo", "ft/raw", "-n", "1", "--timeout", "30"]).stdout(Stdio::piped()),
+        comanip(&endpoint, cell)
+            .args(["echo", "ft/raw", "-n", "1", "--timeout", "30"])
+            .stdout(Stdio::piped()),
     );
     let message = r#"{"header":{"stamp":{"sec":3,"nanosec":4},"frame_id":"ft_sensor"},
         "wrench":{"force":{"x":1.5,"y":-2.0,"z":12.25},"torque":{"x":0.0,"y":0.0,"z":0.5}}}"#;
@@ -20,19 +23,31 @@ fn echo_prints_a_message_another_process_published() {
         comanip(&endpoint, cell).args(["pub", "ft/raw", message, "--rate", "20", "--name", "tester"]),
     );
     let stdout = echo.0.stdout.take().unwrap();
-    let line = BufReader::new(stdout).lines().next().expect("a line").expect("utf-8");
+    let line = BufReader::new(stdout)
+        .lines()
+        .next()
+        .expect("a line")
+        .expect("utf-8");
     let json: serde_json::Value = serde_json::from_str(&line).expect("one JSON object per line");
     assert_eq!(json["wrench"]["force"]["z"], 12.25);
     assert_eq!(json["header"]["frame_id"], "ft_sensor");
     assert_eq!(json["header"]["stamp"]["sec"], 3);
-    assert!(echo.wait_timeout(Duration::from_secs(10)).expect("echo exits after -n 1").success());
+    assert!(
+        echo.wait_timeout(Duration::from_secs(10))
+            .expect("echo exits after -n 1")
+            .success()
+    );
 }
 
 #[test]
 fn pub_refuses_an_invalid_message() {
     let (_router, endpoint) = router();
     let out = comanip(&endpoint, "echo2")
-        .args(["pub", "planner/plan", r#"{"header":{"stamp":{"sec":0,"nanosec":0},"frame_id":""}}"#])
+        .args([
+            "pub",
+            "planner/plan",
+            r#"{"header":{"stamp":{"sec":0,"nanosec":0},"frame_id":""}}"#,
+        ])
         .output()
         .unwrap();
     assert!(!out.status.success());
@@ -40,9 +55,15 @@ fn pub_refuses_an_invalid_message() {
 }
 
 fn services(endpoint: &str, cell: &str) -> Vec<String> {
-    let out = comanip(endpoint, cell).args(["services", "--wait", "1.0"]).output().unwrap();
+    let out = comanip(endpoint, cell)
+        .args(["services", "--wait", "1.0"])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).lines().map(str::to_owned).collect()
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(str::to_owned)
+        .collect()
 }
 
 #[test]

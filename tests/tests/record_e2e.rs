@@ -2,6 +2,7 @@
 //!
 //! Needs the release binary: `cargo build --release -p comanip` first (it is looked up beside this test's
 //! executable, in target/release).
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] functions may unwrap too
 
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};

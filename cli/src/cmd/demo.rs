@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use comanip_bus::{Bus, ConnectArgs};
-use comanip_cell::{CellOptions, LiveStatus, bundled_model, fit, run_cell, teach};
+use comanip_cell::{CellOptions, LiveStatus, TeachSettings, bundled_model, fit, run_cell, teach};
 
 #[derive(Debug, clap::Args)]
 pub struct DemoArgs {
@@ -204,16 +204,14 @@ pub fn teach_cmd(connect: &ConnectArgs, args: &TeachArgs) -> Result<()> {
     base.driver.safe.mass_kg = 5.0;
     base.driver.safe.damping_ns_per_m = 300.0;
     let bus = Bus::open(connect).context("opening the bus")?;
-    let report = teach(
-        &bus,
-        &scenario,
-        args.demos,
-        args.duration,
-        &base,
-        &args.out,
-        &shutdown,
-        &mut |line| eprintln!("{line}"),
-    )?;
+    let settings = TeachSettings {
+        demos: args.demos,
+        duration_s: args.duration,
+        out_dir: args.out.clone(),
+    };
+    let report = teach(&bus, &scenario, &settings, &base, &shutdown, &mut |line| {
+        eprintln!("{line}")
+    })?;
     for f in &report.files {
         println!(
             "{}  goal {:<10} {} messages",

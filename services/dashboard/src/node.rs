@@ -152,13 +152,11 @@ fn wrench(s: &Shared, m: &WrenchStamped) {
 }
 
 fn driver_status(s: &Shared, m: &DriverStatus) {
-    for i in 0..3 {
-        s.scalar(&format!("plots/mass/{}", AXES[i]), m.mass[i]);
-        s.scalar(&format!("plots/damping/{}", AXES[i]), m.damping[i]);
-        s.scalar(
-            &format!("plots/force_reference/{}", AXES[i]),
-            m.force_reference.force.to_array()[i],
-        );
+    let force_reference = m.force_reference.force.to_array();
+    for (i, axis) in AXES.iter().enumerate() {
+        s.scalar(&format!("plots/mass/{axis}"), m.mass[i]);
+        s.scalar(&format!("plots/damping/{axis}"), m.damping[i]);
+        s.scalar(&format!("plots/force_reference/{axis}"), force_reference[i]);
     }
     let mode = m.mode as u8;
     s.scalar("plots/driver_mode", f64::from(mode));

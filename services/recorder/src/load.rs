@@ -59,7 +59,7 @@ pub fn load_message(stream: usize, k: u64) -> Vec<u8> {
                 modes: vec!["left".into(), "right".into()],
                 probabilities: vec![p, 1.0 - p],
                 log_likelihoods: vec![-1.0 - s, -1.0 + s],
-                updated: k % 2 == 0,
+                updated: k.is_multiple_of(2),
             })
         }
         5 => encode(&SimTruth {

@@ -62,7 +62,7 @@ impl Log {
 
     /// Whether the file was closed properly (summary, footer, end magic).
     pub fn is_complete(&self) -> bool {
-        self.bytes.ends_with(mcap::MAGIC) && matches!(mcap::read::footer(&self.bytes), Ok(_))
+        self.bytes.ends_with(mcap::MAGIC) && mcap::read::footer(&self.bytes).is_ok()
     }
 
     /// The profile in the file's header record (`ros2` for comanip's files).

@@ -117,10 +117,10 @@ fn read_series(log: &Log) -> Result<Series, Error> {
                 }
                 s.belief.push((t, row));
             }
-        } else if is(topic, &streams::ROBOT_STATE) {
-            if let Ok(r) = decode::<RobotState>(&m.data) {
-                s.velocity.push((t, r.twist.linear.to_array()));
-            }
+        } else if is(topic, &streams::ROBOT_STATE)
+            && let Ok(r) = decode::<RobotState>(&m.data)
+        {
+            s.velocity.push((t, r.twist.linear.to_array()));
         }
         Ok(())
     })?;
