@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Runs every check comanip's CI runs: formatting, lints, the release build and all tests.
+# Runs every check comanip's CI runs: formatting, the release build, all tests and the independent readers.
+# Lints (clippy, which would compile everything a second time in check mode) are scripts/lint.sh.
 # Installs what is missing first (scripts/setup.sh). Usage: scripts/test.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -14,9 +15,6 @@ cargo fmt --all -- --check
 
 step "release build (the demo, the benchmarks and the slow tests all use it)"
 cargo build --release --workspace --all-targets
-
-step "clippy"
-cargo clippy --release --workspace --all-targets -- -D warnings
 
 step "tests"
 cargo test --release --workspace --no-fail-fast
