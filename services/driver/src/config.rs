@@ -192,7 +192,9 @@ impl Default for Workspace {
 pub struct PlanRules {
     /// Most steps a plan may have. Default 200; in [1, 200] (the protocol's `MAX_PLAN_STEPS`).
     pub max_steps: usize,
-    /// How far a plan's stamp may lie ahead of the robot clock, s. Default 0.01; in [0, 1].
+    /// How far a plan's stamp may lie ahead of the robot clock, s. Default 0.1 (the planner's `max_lookahead_s`:
+    /// it stamps plans for the time it predicts they will be applied, up to that far ahead, so a loaded or
+    /// remote planner's plans are not refused); in [0, 1]. Until its stamp, a plan's first step applies.
     pub future_tolerance_s: f64,
     /// Longest `valid_for` accepted, s. Default 2; in (0, 60].
     pub max_valid_for_s: f64,
@@ -202,7 +204,7 @@ impl Default for PlanRules {
     fn default() -> Self {
         Self {
             max_steps: comanip_protocol::msgs::MAX_PLAN_STEPS,
-            future_tolerance_s: 0.01,
+            future_tolerance_s: 0.1,
             max_valid_for_s: 2.0,
         }
     }

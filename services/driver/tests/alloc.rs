@@ -11,10 +11,21 @@ struct Counting;
 
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    // Only the measuring thread counts: the test harness's own threads allocate whenever they like.
+    static MEASURING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if MEASURING.with(|m| m.get()) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 #[allow(unsafe_code)]
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -23,7 +34,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -53,6 +64,7 @@ fn tick_load_and_offer_allocate_nothing() {
     };
     let mut position = [0.7, 0.0, 0.5];
     // Warm up (first tick initialises), then count over ticks covering MPC, fallback and hold.
+    MEASURING.with(|m| m.set(true));
     let before = ALLOCATIONS.load(Ordering::Relaxed);
     let mut t = 1_000_000_000u64;
     for k in 0..5000u64 {
@@ -84,6 +96,7 @@ fn tick_load_and_offer_allocate_nothing() {
         std::hint::black_box(driver.snapshot());
     }
     let after = ALLOCATIONS.load(Ordering::Relaxed);
+    MEASURING.with(|m| m.set(false));
     assert_eq!(after - before, 0, "allocations in 5000 ticks");
     assert!(driver.snapshot().plans_accepted >= 25);
 }

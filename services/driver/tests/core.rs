@@ -341,7 +341,7 @@ fn bad_plans_are_rejected_with_their_reason() {
     let zero_dt = plan(1, now, 0.0, 0.5, vec![step(0.0, 10.0, 600.0)]);
     let empty = plan(1, now, 0.1, 0.5, vec![]);
     let long = plan(1, now, 0.1, 30.0, vec![step(0.0, 10.0, 600.0)]);
-    let future = plan(1, now + 20 * MS, 0.1, 0.5, vec![step(0.0, 10.0, 600.0)]);
+    let future = plan(1, now + 200 * MS, 0.1, 0.5, vec![step(0.0, 10.0, 600.0)]);
     let expired = plan(1, now - 600 * MS, 0.1, 0.5, vec![step(0.0, 10.0, 600.0)]);
     let cases = [
         (&nan, RejectReason::NonFinite),
