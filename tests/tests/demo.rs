@@ -14,7 +14,11 @@ fn demo_runs_the_cell_and_infers_both_goals() {
         .stdin(Stdio::null())
         .output()
         .unwrap();
-    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
     let report: serde_json::Value = serde_json::from_slice(&result.stdout).expect("one JSON report");
     let summary = &report["summary"];
     eprintln!(
