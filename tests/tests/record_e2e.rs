@@ -236,15 +236,28 @@ fn a_sigkilled_recorder_leaves_its_complete_chunks_and_recover_makes_the_file_wh
         messages_in_complete_chunks(&bytes),
         "every complete chunk reads back"
     );
-    // What survived is exactly what was published, from the start, in order.
+    // What survived is what was published, byte for byte and in order. Zenoh may drop a sample in transport
+    // under load (the 1 kHz streams drop rather than block), so each recorded stream must be an in-order
+    // subsequence of the published one, missing at most 1 % of the published prefix it covers.
     for (i, stream) in LOAD_STREAMS.iter().enumerate() {
         let n = got[i].len();
         assert!(n > 0 && n <= sent.payloads[i].len(), "{}: {n}", stream.name);
-        assert!(
-            got[i][..] == sent.payloads[i][..n],
-            "{}: differs from what was published",
+        let mut next = 0;
+        for (k, message) in got[i].iter().enumerate() {
+            let Some(at) = sent.payloads[i][next..].iter().position(|p| p == message) else {
+                panic!(
+                    "{}: recorded message {k} was not published (or out of order)",
+                    stream.name
+                );
+            };
+            next += at + 1;
+        }
+        let lost = next - n;
+        eprintln!(
+            "{}: {n} recorded, {lost} lost in transport before the last one",
             stream.name
         );
+        assert!(lost * 100 <= next, "{}: {lost} of {next} lost", stream.name);
     }
 
     let fixed = dir.path().join("fixed.mcap");
