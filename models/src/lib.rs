@@ -11,8 +11,10 @@
 //! [`fit_mode`] fits a mode from [`Demonstration`]s with [`FitSettings`]. Errata applied: eq. 1 writes
 //! sigma_n^2 for both the kernel's signal variance and the noise variance, we use a separate signal variance
 //! sigma_f^2 and noise variance sigma_n^2; eq. 3's hinge `c1 + c2 x` above `c3` jumps at the kink, we use the
-//! continuous `c1 + c2 max(0, s (x_k - c3))` (with a side sign `s`). The variance returned is the latent one
-//! (`sigma_f^2 - k^T K_y^-1 k`, no observation noise), far from the data it reverts to sigma_f^2.
+//! continuous `c1 + c2 max(0, s (x_k - c3))` (with a side sign `s`), optionally with the kink smoothed by a
+//! softplus of width `w` ([`ModelSet::with_hinge_smoothing`]; the planner plans on such a copy). The variance
+//! returned is the latent one (`sigma_f^2 - k^T K_y^-1 k`, no observation noise), far from the data it reverts
+//! to sigma_f^2.
 //!
 //! ## Dynamics, arm, belief, disturbance, chance constraint (sections 3.2-3.4, 4.2-4.3)
 //! [`dynamics`]: the stochastic admittance step (eqs. 4-9) per axis, [`StochasticState`] (mean pose/velocity

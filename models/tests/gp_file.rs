@@ -173,3 +173,48 @@ fn newer_version_and_bad_shapes_are_refused() {
         Err(GpError::Io { .. })
     ));
 }
+
+#[test]
+fn a_reader_racing_a_writer_never_sees_half_a_file() {
+    let set = model_set();
+    let dir = std::env::temp_dir().join(format!("comanip_gp_race_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("models.json");
+    set.save(&path).unwrap();
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let loads = std::thread::scope(|scope| {
+        let writers: Vec<_> = (0..2)
+            .map(|_| {
+                scope.spawn(|| {
+                    for _ in 0..50 {
+                        set.save(&path).unwrap();
+                    }
+                })
+            })
+            .collect();
+        let reader = scope.spawn(|| {
+            let mut loads = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                ModelSet::load(&path).unwrap();
+                loads += 1;
+            }
+            loads
+        });
+        for w in writers {
+            w.join().unwrap();
+        }
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        reader.join().unwrap()
+    });
+    assert!(loads > 0);
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!(
+        left,
+        vec![std::ffi::OsString::from("models.json")],
+        "temporary files left behind"
+    );
+}

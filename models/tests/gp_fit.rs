@@ -223,3 +223,40 @@ fn recovers_the_papers_three_stiffnesses_over_seeds() {
         }
     }
 }
+
+#[test]
+fn the_length_scale_floor_holds_where_the_data_would_shrink_it() {
+    // One straight path along x, a centimetre wide, with a sharp turn of the force at x = 0.15 m: the
+    // likelihood shrinks a length scale below 2 cm.
+    let mut rng = SplitMix64::new(3);
+    let (mut inputs, mut targets) = (Vec::new(), Vec::new());
+    for i in 0..50 {
+        let x = 0.3 * i as f64 / 49.0;
+        inputs.extend([x, 0.01 * (rng.next_f64() - 0.5), 0.01 * (rng.next_f64() - 0.5)]);
+        targets.push(20.0 * ((x - 0.15) / 0.002).tanh() + 0.3 * (rng.next_f64() - 0.5));
+    }
+    let fit = |floor: f64| {
+        let mut s = FitSettings::new(3, 1);
+        s.priors.length_scale_min = floor;
+        fit_dimension(3, inputs.clone(), targets.clone(), &MeanSpec::Zero, &s)
+            .unwrap()
+            .hyperparameters()
+            .length_scales
+            .clone()
+    };
+    let free = fit(0.0);
+    let floored = fit(0.02);
+    eprintln!("length scales without a floor {free:?}, with a 0.02 m floor {floored:?}");
+    assert!(
+        free.iter().any(|&l| l < 0.02),
+        "the free fit shrinks a length scale: {free:?}"
+    );
+    assert!(floored.iter().all(|&l| l >= 0.02), "{floored:?}");
+
+    let mut s = FitSettings::new(3, 3);
+    for bad in [-0.01, f64::NAN, 0.1, 1.0] {
+        s.priors.length_scale_min = bad;
+        let e = s.validate().unwrap_err().to_string();
+        assert!(e.contains("fit.priors.length_scale_min"), "{e}");
+    }
+}

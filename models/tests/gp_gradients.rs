@@ -3,8 +3,8 @@
 #![allow(clippy::unwrap_used)] // Test helpers fail loudly on bad fixtures.
 
 use comanip_models::{
-    ForceModel, ForcePrediction, GpForceModel, HingeSide, Hyperparameters, MeanFunction, NllData, ScalarGp,
-    SplitMix64, negative_log_likelihood, negative_log_likelihood_profiled,
+    ForceModel, ForcePrediction, GpForceModel, HingeSide, Hyperparameters, MeanFunction, ModelSet, NllData,
+    ScalarGp, SplitMix64, negative_log_likelihood, negative_log_likelihood_profiled,
 };
 
 fn data(rng: &mut SplitMix64, d: usize, m: usize) -> (Vec<f64>, Vec<f64>) {
@@ -23,17 +23,25 @@ fn hinge(input: usize, side: HingeSide) -> MeanFunction {
         c1: 1.5,
         c2: 700.0,
         c3: -0.02,
+        smoothing: 0.0,
     }
 }
 
 fn set_c(mean: &MeanFunction, c1n: f64, c2n: f64) -> MeanFunction {
     match *mean {
-        MeanFunction::Hinge { input, side, c3, .. } => MeanFunction::Hinge {
+        MeanFunction::Hinge {
+            input,
+            side,
+            c3,
+            smoothing,
+            ..
+        } => MeanFunction::Hinge {
             input,
             side,
             c1: c1n,
             c2: c2n,
             c3,
+            smoothing,
         },
         MeanFunction::Zero => MeanFunction::Zero,
     }
@@ -221,4 +229,82 @@ fn variance_reverts_to_signal_variance_far_from_data_and_shrinks_near_it() {
     let mut out = ForcePrediction::zeros(3, 3);
     model.predict_into(&[0.0], &mut out);
     assert!(out.mean[0].is_nan());
+}
+
+#[test]
+fn smoothed_hinge_is_differentiable_at_the_kink_and_close_to_the_hinge() {
+    // A stiff contact (45 N/mm) below z = -0.34 m, smoothed over 0.1 mm.
+    let (c1, c2, c3, w) = (0.5, 45_000.0, -0.34, 1e-4);
+    let exact = MeanFunction::Hinge {
+        input: 2,
+        side: HingeSide::Below,
+        c1,
+        c2,
+        c3,
+        smoothing: 0.0,
+    };
+    let smooth = exact.with_smoothing(w);
+    let mut worst_gap = 0.0f64;
+    for i in 0..=200 {
+        let z = c3 - 2e-3 + 2e-5 * i as f64;
+        let x = [0.4, 0.0, z];
+        let (m, k, dm, d2m) = smooth.eval2(&x);
+        assert_eq!(k, 2);
+        let h = 1e-8;
+        let (mp, _, dmp, _) = smooth.eval2(&[0.4, 0.0, z + h]);
+        let (mm, _, dmm, _) = smooth.eval2(&[0.4, 0.0, z - h]);
+        let fd = (mp - mm) / (2.0 * h);
+        let fd2 = (dmp - dmm) / (2.0 * h);
+        assert!(
+            (fd - dm).abs() <= 1e-5 * fd.abs().max(1.0),
+            "z {z}: dm {dm} vs fd {fd}"
+        );
+        // Central differences of a slope of 45 kN/m with h = 1e-8 m round at about 1e-3 (N/m)/m; the
+        // curvature peaks at c2 / (4 w) = 1.1e8 (N/m)/m.
+        assert!((fd2 - d2m).abs() <= 1e-6 * c2 / w, "z {z}: d2m {d2m} vs fd {fd2}");
+        // Above the exact hinge by at most c2 w ln 2 (at the kink), and the regressor matches the mean.
+        let gap = m - exact.eval(&x).0;
+        assert!(gap >= 0.0 && gap <= c2 * w * 2f64.ln() + 1e-9, "z {z}: gap {gap}");
+        assert!((c1 + c2 * smooth.basis(&x) - m).abs() < 1e-9);
+        if (z - c3).abs() > 10.0 * w {
+            assert!(
+                gap < 1e-3 * c2 * w,
+                "z {z}: {gap} N from the hinge 10 widths from the kink"
+            );
+        }
+        worst_gap = worst_gap.max(gap);
+    }
+    eprintln!(
+        "smoothed hinge: largest gap to the exact hinge {worst_gap:.3} N (bound {:.3} N)",
+        c2 * w * 2f64.ln()
+    );
+    // A model set smoothed this way keeps its predictions away from the kink and has the kink's curvature in
+    // the mean Hessian.
+    let mut rng = SplitMix64::new(3);
+    let (x, _) = data(&mut rng, 3, 30);
+    let y: Vec<f64> = x
+        .chunks(3)
+        .map(|p| exact.eval(p).0 + 0.1 * rng.next_normal())
+        .collect();
+    let hyper = Hyperparameters {
+        length_scales: vec![0.1; 3],
+        signal_variance: 1.0,
+        noise_variance: 1.0,
+    };
+    let gp = ScalarGp::new(3, x, y, hyper, exact).unwrap();
+    let set = ModelSet::new("base", "m", "N", vec![GpForceModel::new("a", vec![gp]).unwrap()]).unwrap();
+    let smoothed = set.with_hinge_smoothing(w).unwrap();
+    let mut a = ForcePrediction::zeros(3, 1);
+    let mut b = a;
+    set.modes()[0].predict_into(&[0.0, 0.0, c3 + 0.01], &mut a);
+    smoothed.modes()[0].predict_into(&[0.0, 0.0, c3 + 0.01], &mut b);
+    assert!(
+        (a.mean[0] - b.mean[0]).abs() < 0.05,
+        "{} vs {}",
+        a.mean[0],
+        b.mean[0]
+    );
+    smoothed.modes()[0].predict_into(&[0.0, 0.0, c3], &mut b);
+    assert!((b.mean_hessian[0][2][2] - c2 / (4.0 * w)).abs() < 1e-3 * c2 / w);
+    assert!(set.with_hinge_smoothing(-1.0).is_err());
 }

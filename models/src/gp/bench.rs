@@ -119,6 +119,7 @@ fn model_with_points(m: usize) -> Result<GpForceModel, GpError> {
                 c1: 0.0,
                 c2: 45_000.0,
                 c3: -0.34,
+                smoothing: 0.0,
             }
         } else {
             MeanFunction::Zero

@@ -145,6 +145,14 @@ pub struct Priors {
     pub noise_variance: f64,
     /// Std of ln(noise variance). Default 1.5.
     pub noise_variance_log_std: f64,
+    /// Hard floor on every length scale (m, rad), `[0, length_scale)`; 0 (the default) turns it off.
+    ///
+    /// Demonstrations along one path let the likelihood shrink a length scale to millimetres (a force that
+    /// changes where the path turns): the model is then sure of its force only on that exact path and
+    /// reverts to its prior a few millimetres beside it, where a run under another impedance goes. The
+    /// optimiser works on `ln(l - floor)`, so the floor is never crossed.
+    #[serde(default)]
+    pub length_scale_min: f64,
 }
 
 impl Priors {
@@ -157,6 +165,7 @@ impl Priors {
             signal_variance_log_std: 2.0,
             noise_variance: 13.0,
             noise_variance_log_std: 1.5,
+            length_scale_min: 0.0,
         }
     }
 
@@ -284,6 +293,15 @@ impl FitSettings {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(format!("fit.priors.{name}"), v, "finite and > 0"));
             }
+        }
+        let floor = p.length_scale_min;
+        let smallest = p.length_scale.iter().copied().fold(f64::INFINITY, f64::min);
+        if !(floor.is_finite() && floor >= 0.0 && floor < smallest) {
+            return Err(invalid(
+                "fit.priors.length_scale_min",
+                floor,
+                &format!("finite, >= 0 and below the smallest prior length scale ({smallest})"),
+            ));
         }
         if self.starts == 0 {
             return Err(invalid("fit.starts", 0, ">= 1"));
@@ -534,8 +552,50 @@ impl Fitter<'_> {
         }
     }
 
+    /// Minimises [`Self::objective`] from `x0`; `x0` and the result are `ln` hyperparameters. With a length
+    /// scale floor the optimiser's variable for length scale `l` is `ln(l - floor)`.
     fn minimize(&self, mean: &MeanFunction, x0: &[f64], max_iter: usize) -> Option<lbfgs::Minimum> {
-        lbfgs::minimize(|x, g| self.objective(mean, x, g).0, x0, max_iter, 1e-6)
+        let floor = self.settings.priors.length_scale_min;
+        if floor <= 0.0 {
+            return lbfgs::minimize(|x, g| self.objective(mean, x, g).0, x0, max_iter, 1e-6);
+        }
+        let d = self.data.input_dim();
+        let to_theta = |phi: &[f64], theta: &mut [f64]| {
+            theta.copy_from_slice(phi);
+            for t in &mut theta[..d] {
+                *t = (floor + t.exp()).ln();
+            }
+        };
+        let phi0: Vec<f64> = x0
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| {
+                if i < d {
+                    (t.exp() - floor).max(1e-9 * floor).ln()
+                } else {
+                    t
+                }
+            })
+            .collect();
+        let mut theta = vec![0.0; x0.len()];
+        let mut r = lbfgs::minimize(
+            |phi, g| {
+                to_theta(phi, &mut theta);
+                let f = self.objective(mean, &theta, g).0;
+                // d theta / d phi = e^phi / (floor + e^phi) for the length scales.
+                for i in 0..d {
+                    g[i] *= phi[i].exp() / (floor + phi[i].exp());
+                }
+                f
+            },
+            &phi0,
+            max_iter,
+            1e-6,
+        )?;
+        let mut out = vec![0.0; r.x.len()];
+        to_theta(&r.x, &mut out);
+        r.x = out;
+        Some(r)
     }
 
     /// Deterministic starts: the prior centre, a data-scaled start, then seeded jitter around the centre.
@@ -627,6 +687,7 @@ impl Fitter<'_> {
             c1: 0.0,
             c2: 0.0,
             c3,
+            smoothing: 0.0,
         };
         let quick_iters = 15.min(self.settings.max_iterations);
         let mut grad = vec![0.0; d + 2];
@@ -713,6 +774,7 @@ impl Fitter<'_> {
                 c1: c[0],
                 c2: c[1],
                 c3: c3_best,
+                smoothing: 0.0,
             },
         })
     }

@@ -91,6 +91,12 @@ impl HingeSide {
 /// `c1 + c2 x` above `c3`, jumps at the kink). With the force convention of this crate (the force the
 /// environment or human exerts ON the tool, the `f` of eq. 4), a surface below the tool at height `c3`
 /// is `side = Below` with `c2 = +stiffness` (N/m): `f_z = c1 + k * max(0, c3 - z)` pushes the tool back up.
+///
+/// With `smoothing = w > 0` the hinge's `max(0, u)` is the softplus `w ln(1 + exp(u / w))`: the same line
+/// a few `w` past the kink on either side (at most `w ln 2` above it, at the kink), but with a continuous slope
+/// and a finite second derivative `c2 / (4 w)` at the kink, which a Newton-type optimiser (the planner's SQP)
+/// needs to converge on trajectories that touch the surface. `smoothing = 0` (the default, and what a model
+/// file without the key means) is the exact hinge.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum MeanFunction {
@@ -108,7 +114,32 @@ pub enum MeanFunction {
         c2: f64,
         /// Kink position, in the input's unit (m).
         c3: f64,
+        /// Softplus width `w` of the kink, in the input's unit (m); 0 = the exact hinge.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        smoothing: f64,
     },
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// `ln(1 + e^t)` without overflow.
+#[inline]
+fn softplus(t: f64) -> f64 {
+    if t > 30.0 {
+        t
+    } else if t < -30.0 {
+        t.exp()
+    } else {
+        t.exp().ln_1p()
+    }
+}
+
+/// `1 / (1 + e^-t)`.
+#[inline]
+fn sigmoid(t: f64) -> f64 {
+    1.0 / (1.0 + (-t).exp())
 }
 
 impl MeanFunction {
@@ -117,46 +148,97 @@ impl MeanFunction {
     /// An `x` too short for the hinge's input gives NaN.
     #[inline]
     pub fn eval(&self, x: &[f64]) -> (f64, usize, f64) {
+        let (m, k, dm, _) = self.eval2(x);
+        (m, k, dm)
+    }
+
+    /// [`Self::eval`] with the second derivative along the input: `(m, k, dm/dx_k, d2m/dx_k^2)`. The second
+    /// derivative is 0 for the exact hinge (its Dirac at the kink is dropped) and `c2 sigma (1 - sigma) / w`
+    /// for the smoothed one (`sigma` the logistic of `u / w`).
+    #[inline]
+    pub fn eval2(&self, x: &[f64]) -> (f64, usize, f64, f64) {
         match *self {
-            MeanFunction::Zero => (0.0, 0, 0.0),
+            MeanFunction::Zero => (0.0, 0, 0.0, 0.0),
             MeanFunction::Hinge {
                 input,
                 side,
                 c1,
                 c2,
                 c3,
+                smoothing,
             } => {
                 let Some(xk) = x.get(input) else {
-                    return (f64::NAN, 0, f64::NAN);
+                    return (f64::NAN, 0, f64::NAN, f64::NAN);
                 };
                 let s = side.sign();
                 let u = s * (xk - c3);
-                if u > 0.0 {
-                    (c1 + c2 * u, input, c2 * s)
+                if smoothing > 0.0 {
+                    let t = u / smoothing;
+                    let sg = sigmoid(t);
+                    (
+                        c1 + c2 * smoothing * softplus(t),
+                        input,
+                        c2 * s * sg,
+                        c2 * sg * (1.0 - sg) / smoothing,
+                    )
+                } else if u > 0.0 {
+                    (c1 + c2 * u, input, c2 * s, 0.0)
                 } else {
-                    (c1, input, 0.0)
+                    (c1, input, 0.0, 0.0)
                 }
             }
         }
     }
 
-    /// The hinge basis `max(0, s (x_k - c3))`, the regressor of `c2`; 0 for `Zero`.
+    /// The hinge basis `max(0, s (x_k - c3))` (or its softplus), the regressor of `c2`; 0 for `Zero`.
     #[inline]
     pub fn basis(&self, x: &[f64]) -> f64 {
         match *self {
             MeanFunction::Zero => 0.0,
-            MeanFunction::Hinge { input, side, c3, .. } => x
-                .get(input)
-                .map_or(f64::NAN, |xk| (side.sign() * (xk - c3)).max(0.0)),
+            MeanFunction::Hinge {
+                input,
+                side,
+                c3,
+                smoothing,
+                ..
+            } => x.get(input).map_or(f64::NAN, |xk| {
+                let u = side.sign() * (xk - c3);
+                if smoothing > 0.0 {
+                    smoothing * softplus(u / smoothing)
+                } else {
+                    u.max(0.0)
+                }
+            }),
         }
+    }
+
+    /// The same mean with the hinge's kink smoothed over `width` (see the type's docs); `Zero` unchanged.
+    pub fn with_smoothing(&self, width: f64) -> Self {
+        let mut mean = *self;
+        if let MeanFunction::Hinge { smoothing, .. } = &mut mean {
+            *smoothing = width;
+        }
+        mean
     }
 
     /// Checks the input index and that the constants are finite; `what` names the model in the error.
     pub fn validate(&self, input_dim: usize, what: &str) -> Result<(), GpError> {
         if let MeanFunction::Hinge {
-            input, c1, c2, c3, ..
+            input,
+            c1,
+            c2,
+            c3,
+            smoothing,
+            ..
         } = *self
         {
+            if !(smoothing.is_finite() && smoothing >= 0.0) {
+                return Err(invalid(
+                    format!("{what}.mean.smoothing"),
+                    smoothing,
+                    "finite and >= 0",
+                ));
+            }
             if input >= input_dim || input >= MAX_DIM {
                 return Err(invalid(
                     format!("{what}.mean.input"),

@@ -3,6 +3,7 @@
 
 use std::collections::HashSet;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use serde::{Deserialize, Serialize};
 
@@ -130,7 +131,8 @@ const MODEL_FILE_FORMAT: &str = "comanip-gp-force-models";
 ///                "dims": [ { "hyperparameters": { "length_scales": [..], "signal_variance": s,
 ///                                                 "noise_variance": n },
 ///                            "mean": { "kind": "zero" }            // or { "kind": "hinge", "input": 2,
-///                                                                  //   "side": "below", "c1", "c2", "c3" }
+///                                                                  //   "side": "below", "c1", "c2", "c3",
+///                                                                  //   "smoothing" (m, optional, 0) }
 ///                            "targets": [f, ...] }, ... ] } ] }   // M forces per dimension
 /// ```
 ///
@@ -218,6 +220,33 @@ impl ModelSet {
         self.modes[0].dims.len()
     }
 
+    /// The same models with every hinge mean's kink smoothed over `width` (m, see [`MeanFunction`]; 0 = the
+    /// exact hinge). Each GP with a hinge is rebuilt from its training data, hyperparameters and the smoothed
+    /// prior mean (so `alpha = K_y^-1 (y - m(X))` matches the new mean); GPs with a zero mean are kept.
+    pub fn with_hinge_smoothing(&self, width: f64) -> Result<Self, GpError> {
+        if !(width.is_finite() && width >= 0.0) {
+            return Err(invalid("hinge smoothing", width, "finite and >= 0"));
+        }
+        let mut modes = Vec::with_capacity(self.modes.len());
+        for mode in &self.modes {
+            let mut dims = Vec::with_capacity(mode.dims.len());
+            for gp in &mode.dims {
+                match gp.mean_function() {
+                    MeanFunction::Zero => dims.push(gp.clone()),
+                    m @ MeanFunction::Hinge { .. } => dims.push(ScalarGp::new(
+                        gp.input_dim(),
+                        gp.inputs().to_vec(),
+                        gp.targets().to_vec(),
+                        gp.hyperparameters().clone(),
+                        m.with_smoothing(width),
+                    )?),
+                }
+            }
+            modes.push(GpForceModel::new(&mode.name, dims)?);
+        }
+        Self::new(&self.frame, &self.pose_units, &self.force_units, modes)
+    }
+
     /// The model file as JSON text (format version [`MODEL_FILE_VERSION`]).
     pub fn to_json(&self) -> Result<String, GpError> {
         let file = ModelFile {
@@ -281,13 +310,29 @@ impl ModelSet {
         file.build()
     }
 
-    /// Writes the model file.
+    /// Writes the model file atomically: the text goes to a temporary file beside `path`, which is then
+    /// renamed over it, so a service loading the file while `comanip fit` rewrites it reads either the old
+    /// set or the new one, never half a file.
     pub fn save(&self, path: &Path) -> Result<(), GpError> {
+        static WRITES: AtomicU64 = AtomicU64::new(0);
         let text = self.to_json()?;
-        std::fs::write(path, text).map_err(|source| GpError::Io {
+        let io = |source| GpError::Io {
             path: path.display().to_string(),
             source,
-        })
+        };
+        let mut tmp_name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+        tmp_name.push(format!(
+            ".tmp-{}-{}",
+            std::process::id(),
+            WRITES.fetch_add(1, Ordering::Relaxed)
+        ));
+        let tmp = path.with_file_name(tmp_name);
+        std::fs::write(&tmp, text)
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(|e| {
+                std::fs::remove_file(&tmp).ok();
+                io(e)
+            })
     }
 
     /// Reads a model file, see [`ModelSet::from_json`].

@@ -243,7 +243,7 @@ impl ScalarGp {
             }
         }
 
-        let (m0, mk, dm) = self.mean.eval(x);
+        let (m0, mk, dm, d2m) = self.mean.eval2(x);
         out.mean[row] = sum_ak + m0;
         out.variance[row] = (sf2 - quad).max(0.0);
         for k in 0..D {
@@ -256,6 +256,7 @@ impl ScalarGp {
             }
         }
         out.mean_grad[row][mk] += dm;
+        out.mean_hessian[row][mk][mk] += d2m;
     }
 }
 
