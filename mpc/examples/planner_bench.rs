@@ -1,6 +1,7 @@
 //! Runs the planner benchmark: `cargo run --release -p comanip-mpc --example planner_bench [-- --json]
-//! [--analytic] [--clarabel] [--solves N] [--problem FILE] [--write-problem FILE]`.
-use comanip_mpc::{PlannerBenchSettings, QpBackend, builtin_problem, run_planner_benchmark};
+//! [--analytic] [--clarabel] [--solves N] [--problem FILE] [--write-problem FILE] [--horizon H --dt S]
+//! [--mode converge|rti] [--row SUBSTRING] [--hinge-smoothing M]`.
+use comanip_mpc::{PlannerBenchSettings, QpBackend, SolveMode, builtin_problem, run_planner_benchmark};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -32,6 +33,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if has("--clarabel") {
             p.settings.solver.qp_backend = QpBackend::Clarabel;
         }
+        settings.problem = Some(p);
+    }
+    if let (Some(h), Some(dt)) = (arg("--horizon"), arg("--dt")) {
+        settings.configurations = vec![(h.parse()?, dt.parse()?)];
+    }
+    match arg("--mode").as_deref() {
+        Some("converge") => settings.modes = vec![SolveMode::Converge],
+        Some("rti") => settings.modes = vec![SolveMode::RealTimeIteration],
+        Some(other) => return Err(format!("--mode {other}: expected converge or rti").into()),
+        None => {}
+    }
+    settings.row_filter = arg("--row");
+    if let Some(w) = arg("--hinge-smoothing") {
+        let mut p = match settings.problem.take() {
+            Some(p) => p,
+            None => builtin_problem(5, 0.045, !has("--analytic"))?,
+        };
+        p.settings.hinge_smoothing = w.parse()?;
+        settings.regenerate_replay = true;
         settings.problem = Some(p);
     }
     let report = run_planner_benchmark(&settings)?;

@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use crate::model::PlannerModel;
 use crate::problem::{ProblemError, ProblemFile, builtin_problem, builtin_replay, run_replay};
-use crate::settings::{PlannerSettings, SolveMode};
+use crate::settings::{HessianKind, PlannerSettings, SolveMode};
 
 /// Benchmark settings.
 #[derive(Debug, Clone)]
@@ -18,6 +18,13 @@ pub struct PlannerBenchSettings {
     pub solves: usize,
     /// Solve modes to run every row in. Default converge and real-time iteration.
     pub modes: Vec<SolveMode>,
+    /// Only the rows whose name contains this text (`None` = all rows).
+    pub row_filter: Option<String>,
+    /// The QP Hessians to run every row with. Default Gauss-Newton only.
+    pub hessians: Vec<HessianKind>,
+    /// Regenerate the built-in replay at each configuration's step even with a `problem` given (for a
+    /// built-in problem with changed settings). Default false.
+    pub regenerate_replay: bool,
 }
 
 impl Default for PlannerBenchSettings {
@@ -27,6 +34,9 @@ impl Default for PlannerBenchSettings {
             configurations: vec![(5, 0.045), (20, 0.02)],
             solves: 200,
             modes: vec![SolveMode::Converge, SolveMode::RealTimeIteration],
+            row_filter: None,
+            hessians: vec![HessianKind::GaussNewton],
+            regenerate_replay: false,
         }
     }
 }
@@ -38,6 +48,8 @@ pub struct BenchRow {
     pub feature: String,
     /// Solve mode (`converge` or `real_time_iteration`).
     pub mode: SolveMode,
+    /// The QP Hessian (`gauss_newton` or `exact`).
+    pub hessian: HessianKind,
     /// Horizon steps.
     pub horizon: usize,
     /// Step (s).
@@ -55,6 +67,8 @@ pub struct BenchRow {
     pub mean_cpu_ms: Option<f64>,
     /// Median SQP iterations per solve.
     pub sqp_iterations_median: f64,
+    /// Mean SQP iterations per solve.
+    pub sqp_iterations_mean: f64,
     /// Median QP (interior-point) iterations per solve.
     pub qp_iterations_median: f64,
     /// Objective of the last solve.
@@ -170,16 +184,28 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
     for &(horizon, dt) in &settings.configurations {
         let mut prob = problem.clone();
         // The replay's velocities follow the record period; regenerate the built-in path at this dt.
-        if settings.problem.is_none() {
+        if settings.problem.is_none() || settings.regenerate_replay {
             prob.replay = builtin_replay(settings.solves, dt, full_model.modes());
         }
         prob.replay.truncate(settings.solves);
-        for &mode in &settings.modes {
+        for (&mode, &hessian) in settings
+            .modes
+            .iter()
+            .flat_map(|m| settings.hessians.iter().map(move |h| (m, h)))
+        {
             for (name, paper, apply) in table2_rows() {
+                if settings
+                    .row_filter
+                    .as_ref()
+                    .is_some_and(|f| !name.contains(f.as_str()))
+                {
+                    continue;
+                }
                 let mut s = prob.settings.clone();
                 s.horizon = horizon;
                 s.dt = dt;
                 s.solver.mode = mode;
+                s.solver.hessian = hessian;
                 let modes = apply(&mut s).min(full_model.modes());
                 let model = full_model.truncated(modes);
                 let cpu0 = thread_cpu_ns();
@@ -199,6 +225,7 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
                 rows.push(BenchRow {
                     feature: name.to_string(),
                     mode,
+                    hessian,
                     horizon,
                     dt_s: dt,
                     modes,
@@ -207,6 +234,7 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
                     rate_hz: 1e3 / median,
                     mean_cpu_ms: cpu,
                     sqp_iterations_median: quantile(&sqp, 0.5),
+                    sqp_iterations_mean: sqp.iter().sum::<f64>() / sqp.len().max(1) as f64,
                     qp_iterations_median: quantile(&qp, 0.5),
                     final_objective: summary.objective.last().copied().unwrap_or(f64::NAN),
                     converged_share: count(crate::SolveStatus::Converged) as f64 / total,
@@ -237,9 +265,10 @@ impl fmt::Display for PlannerBenchReport {
         )?;
         writeln!(
             f,
-            "{:<26} {:>4} {:>3} {:>6} {:>2} {:>9} {:>9} {:>9} {:>8} {:>5} {:>5} {:>12} {:>6} {:>6} {:>6} {:>4} {:>6}",
+            "{:<26} {:>4} {:>5} {:>3} {:>6} {:>2} {:>9} {:>9} {:>9} {:>8} {:>5} {:>5} {:>5} {:>12} {:>6} {:>6} {:>6} {:>4} {:>6}",
             "feature",
             "mode",
+            "hess",
             "H",
             "dt",
             "N",
@@ -248,6 +277,7 @@ impl fmt::Display for PlannerBenchReport {
             "rate Hz",
             "cpu ms",
             "sqp",
+            "mean",
             "qp",
             "objective",
             "conv",
@@ -259,11 +289,15 @@ impl fmt::Display for PlannerBenchReport {
         for r in &self.rows {
             writeln!(
                 f,
-                "{:<26} {:>4} {:>3} {:>6.3} {:>2} {:>9.3} {:>9.3} {:>9.0} {:>8} {:>5.0} {:>5.0} {:>12.5e} {:>5.1}% {:>5.1}% {:>5.1}% {:>4} {:>6}",
+                "{:<26} {:>4} {:>5} {:>3} {:>6.3} {:>2} {:>9.3} {:>9.3} {:>9.0} {:>8} {:>5.0} {:>5.2} {:>5.0} {:>12.5e} {:>5.1}% {:>5.1}% {:>5.1}% {:>4} {:>6}",
                 r.feature,
                 match r.mode {
                     SolveMode::Converge => "conv",
                     SolveMode::RealTimeIteration => "rti",
+                },
+                match r.hessian {
+                    HessianKind::GaussNewton => "gn",
+                    HessianKind::Exact => "exact",
                 },
                 r.horizon,
                 r.dt_s,
@@ -273,6 +307,7 @@ impl fmt::Display for PlannerBenchReport {
                 r.rate_hz,
                 r.mean_cpu_ms.map_or("-".to_string(), |c| format!("{c:.3}")),
                 r.sqp_iterations_median,
+                r.sqp_iterations_mean,
                 r.qp_iterations_median,
                 r.final_objective,
                 100.0 * r.converged_share,

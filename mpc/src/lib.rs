@@ -30,6 +30,6 @@ pub use problem::{
 };
 pub use qp::{DenseIpm, DenseQp, QpSolution, QpStatus, solve_clarabel};
 pub use settings::{
-    Bounds, ChanceConstraint, CostWeights, DisturbanceCost, ForceCost, ImpedanceSchedule, JointTorqueCost,
-    PlannerSettings, QpBackend, SettingsError, SolveMode, SolverSettings, WellDamped,
+    Bounds, ChanceConstraint, CostWeights, DisturbanceCost, ForceCost, HessianKind, ImpedanceSchedule,
+    JointTorqueCost, PlannerSettings, QpBackend, SettingsError, SolveMode, SolverSettings, WellDamped,
 };

@@ -9,9 +9,14 @@ use comanip_models::{
     h2_free_closed_form, step,
 };
 
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
 use crate::model::PlannerModel;
 use crate::qp::{DenseIpm, DenseQp, QpSolution, QpStatus, solve_clarabel};
-use crate::settings::{ForceCost, ImpedanceSchedule, PlannerSettings, QpBackend, SettingsError, SolveMode};
+use crate::settings::{
+    ForceCost, HessianKind, ImpedanceSchedule, PlannerSettings, QpBackend, SettingsError, SolveMode,
+};
 
 /// Errors building a planner or of a malformed call (numerical trouble is a [`SolveStatus`], never an error).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -132,6 +137,64 @@ const SCALE_FORCE: f64 = 10.0;
 const SCALE_MASS: f64 = 1.0;
 const SCALE_DAMPING: f64 = 100.0;
 
+/// Gauss-Newton residual rows buffered before one `P += J^T J` product (more are flushed in batches).
+const RESIDUAL_ROWS: usize = 256;
+
+/// The Gauss-Newton residual rows `sqrt(2 w) J` of one QP (row-major, `cap x nz`) waiting for one product.
+#[derive(Default)]
+struct ResidualRows {
+    rows: Vec<f64>,
+    count: usize,
+    cap: usize,
+    nz: usize,
+}
+
+impl ResidualRows {
+    fn new(nz: usize) -> Self {
+        Self {
+            rows: vec![0.0; RESIDUAL_ROWS * nz],
+            count: 0,
+            cap: RESIDUAL_ROWS,
+            nz,
+        }
+    }
+
+    /// Adds a Gauss-Newton residual `weight * (r + J dz)^2` to the QP (physical units; scaled later): the
+    /// gradient `2 w r J` now, the row `sqrt(2 w) J` into the buffer for the Hessian `sum 2 w J^T J`.
+    fn add(&mut self, qp: &mut DenseQp, row: &[f64], r: f64, weight: f64) {
+        let nz = self.nz;
+        if weight <= 0.0 {
+            return;
+        }
+        axpy(&mut qp.q[..nz], 2.0 * weight * r, &row[..nz]);
+        if self.count == self.cap {
+            self.flush(qp);
+        }
+        let sw = (2.0 * weight).sqrt();
+        let dst = &mut self.rows[self.count * nz..(self.count + 1) * nz];
+        for (d, v) in dst.iter_mut().zip(&row[..nz]) {
+            *d = sw * v;
+        }
+        self.count += 1;
+    }
+
+    /// `P += J^T J` over the buffered rows (faer's blocked SIMD product; it replaces one rank-1 update per
+    /// residual), then empties the buffer.
+    fn flush(&mut self, qp: &mut DenseQp) {
+        let (nz, ld, rows) = (self.nz, qp.ld, self.count);
+        if rows == 0 || nz == 0 {
+            return;
+        }
+        // Row-major J (rows x nz) read column-major is J^T (nz x rows); row-major P read column-major is P^T,
+        // and J^T J is symmetric.
+        let jt =
+            MatRef::from_column_major_slice_with_stride(&self.rows[..(rows - 1) * nz + nz], nz, rows, nz);
+        let p = MatMut::from_column_major_slice_with_stride_mut(&mut qp.p[..(nz - 1) * ld + nz], nz, nz, ld);
+        matmul(p, Accum::Add, jt, jt.transpose(), 1.0, Par::Seq);
+        self.count = 0;
+    }
+}
+
 /// Objective, merit and constraint values of one trajectory.
 #[derive(Debug, Clone, Copy, Default)]
 struct Eval {
@@ -184,6 +247,7 @@ pub struct Planner {
     ipm: DenseIpm,
     plan: Plan,
     plan_objective_estimate: f64,
+    residuals: ResidualRows,
 }
 
 fn seg_of(schedule: ImpedanceSchedule, k: usize) -> usize {
@@ -197,6 +261,13 @@ impl Planner {
     /// A planner for `model` (one force model per mode) with validated `settings`.
     pub fn new(model: PlannerModel, settings: PlannerSettings) -> Result<Self, PlannerError> {
         settings.validate()?;
+        let model = match model {
+            PlannerModel::Gp(set) if settings.hinge_smoothing > 0.0 => PlannerModel::Gp(
+                set.with_hinge_smoothing(settings.hinge_smoothing)
+                    .map_err(|e| PlannerError::Model(e.to_string()))?,
+            ),
+            other => other,
+        };
         let n = settings.dim;
         let modes = model.modes();
         if modes == 0 {
@@ -290,6 +361,7 @@ impl Planner {
             sol: QpSolution::with_capacity(nz, m_cap),
             ipm,
             plan_objective_estimate: 1.0,
+            residuals: ResidualRows::new(nz),
             plan: Plan {
                 dim: n,
                 horizon: h,
@@ -407,6 +479,9 @@ impl Planner {
         for it in 0..max_it {
             self.linearise();
             self.build_qp();
+            if self.s.solver.hessian == HessianKind::Exact {
+                self.exact_hessian();
+            }
             match self.s.solver.qp_backend {
                 QpBackend::Dense => self.ipm.solve(&self.qp, &mut self.sol),
                 QpBackend::Clarabel => solve_clarabel(
@@ -860,10 +935,12 @@ impl Planner {
                             if a == 0.0 {
                                 continue;
                             }
+                            // Rows of G_k before row r of G_{k+1}: `src < dst`, split so both are slices.
                             let src = pbase + c * nz;
-                            for col in (0..act).chain(self.nfr..nz) {
-                                self.sens[dst + col] += a * self.sens[src + col];
-                            }
+                            let (head, tail) = self.sens.split_at_mut(dst);
+                            let (s_row, d_row) = (&head[src..src + nz], &mut tail[..nz]);
+                            axpy(&mut d_row[..act], a, &s_row[..act]);
+                            axpy(&mut d_row[self.nfr..], a, &s_row[self.nfr..]);
                             eo += a * self.off[pobase + c];
                         }
                         self.off[obase + r] += eo;
@@ -936,36 +1013,12 @@ impl Planner {
         }
     }
 
-    /// Adds a Gauss-Newton residual `weight * (r + J dz)^2` to the QP (physical units; scaled later).
-    fn add_residual(qp: &mut DenseQp, row: &[f64], r: f64, weight: f64, act: usize, nfr: usize, nz: usize) {
-        let ld = qp.ld;
-        let w2 = 2.0 * weight;
-        // Lower triangle over the two non-zero column ranges [0, act) and [nfr, nz).
-        for a in (0..act).chain(nfr..nz) {
-            let ja = row[a];
-            if ja == 0.0 {
-                continue;
-            }
-            qp.q[a] += w2 * r * ja;
-            let wj = w2 * ja;
-            let prow = &mut qp.p[a * ld..a * ld + nz];
-            let lo_end = act.min(a + 1);
-            for (p, x) in prow[..lo_end].iter_mut().zip(&row[..lo_end]) {
-                *p += wj * x;
-            }
-            if a >= nfr {
-                for (p, x) in prow[nfr..=a].iter_mut().zip(&row[nfr..=a]) {
-                    *p += wj * x;
-                }
-            }
-        }
-    }
-
     fn build_qp(&mut self) {
         let (n, h, nz, nfr) = (self.n, self.h, self.nz, self.nfr);
         let m = self.n_chance + self.n_wd + self.n_range;
         let mut qp = std::mem::take(&mut self.qp);
         let mut row = std::mem::take(&mut self.row);
+        let mut res = std::mem::take(&mut self.residuals);
         qp.reset(nz, m);
         let w = &self.s.costs;
         for md in 0..self.modes {
@@ -985,9 +1038,8 @@ impl Planner {
                             continue;
                         }
                         let g = self.g_row(md, k, 2 * n + 3 * i + r);
-                        for col in (0..act).chain(nfr..nz) {
-                            qp.q[col] += bw * q * g[col];
-                        }
+                        axpy(&mut qp.q[..act], bw * q, &g[..act]);
+                        axpy(&mut qp.q[nfr..nz], bw * q, &g[nfr..nz]);
                     }
                 }
                 // Velocity.
@@ -997,7 +1049,7 @@ impl Planner {
                     }
                     row[..nz].copy_from_slice(self.g_row(md, k, n + i));
                     let r = st.velocity[i] + self.e_val(md, k, n + i);
-                    Self::add_residual(&mut qp, &row, r, bw * w.velocity[i], act, nfr, nz);
+                    res.add(&mut qp, &row, r, bw * w.velocity[i]);
                 }
                 // GP mean force (or match the force setpoint).
                 for i in 0..n {
@@ -1017,7 +1069,7 @@ impl Planner {
                         row[(k - 1) * n + i] += 1.0;
                         r += self.z[(k - 1) * n + i];
                     }
-                    Self::add_residual(&mut qp, &row, r, bw * w.force_mean[i], act, nfr, nz);
+                    res.add(&mut qp, &row, r, bw * w.force_mean[i]);
                 }
                 // GP variance as the square of the standard deviation.
                 for i in 0..n {
@@ -1035,7 +1087,7 @@ impl Planner {
                             r += gj * self.e_val(md, k, j);
                         }
                     }
-                    Self::add_residual(&mut qp, &row, r, bw * w.force_variance[i], act, nfr, nz);
+                    res.add(&mut qp, &row, r, bw * w.force_variance[i]);
                 }
                 // Human joint torque, eq. 15 with f_H = D v.
                 if w.joint_torque.enabled {
@@ -1065,7 +1117,7 @@ impl Planner {
                             let gd = tj.wrt_force[t][j] * st.velocity[j];
                             self.scatter_impedance(&mut row, k - 1, j, 0.0, gd);
                         }
-                        Self::add_residual(&mut qp, &row, r, bw * jt.weights[t], act, nfr, nz);
+                        res.add(&mut qp, &row, r, bw * jt.weights[t]);
                     }
                     if jt.velocity_variance {
                         // r_ti = J_it D_i sqrt(Var v_i); dJ_it/dx from the torque Jacobian of a unit force e_i.
@@ -1094,7 +1146,7 @@ impl Planner {
                                 axpy(&mut row[..nz], gw, self.g_row(md, k, vrow));
                                 r += gw * self.e_val(md, k, vrow);
                                 self.scatter_impedance(&mut row, k - 1, i, 0.0, jit * sw);
-                                Self::add_residual(&mut qp, &row, r, bw * jt.weights[t], act, nfr, nz);
+                                res.add(&mut qp, &row, r, bw * jt.weights[t]);
                             }
                         }
                     }
@@ -1312,6 +1364,8 @@ impl Planner {
             }
         }
         debug_assert_eq!(rix, m);
+        res.flush(&mut qp);
+        self.residuals = res;
         // Symmetrise, scale, bounds, regularise.
         for a in 0..nz {
             for b in 0..a {
@@ -1348,6 +1402,65 @@ impl Planner {
         }
         self.row = row;
         self.qp = qp;
+    }
+
+    /// Replaces the QP's Hessian by the exact Hessian of the Lagrangian `f + sum lambda_j c_j` (scaled units)
+    /// with the last QP's multipliers (each in `[0, penalty_j]`): central differences of the exact condensed
+    /// gradient `q + A^T lambda` over the single-shooting trajectory, symmetrised, its negative eigenvalues set
+    /// to zero, plus the regularisation. The point, its states (defects included) and its QP are then rebuilt
+    /// as they were. [`HessianKind::Exact`]: allocates, `2 nz` linearisations.
+    fn exact_hessian(&mut self) {
+        let (nz, ld, m) = (self.nz, self.qp.ld, self.qp.m);
+        let lambda: Vec<f64> = (0..m)
+            .map(|j| {
+                let cap = if self.qp.penalty[j] > 0.0 {
+                    self.qp.penalty[j]
+                } else {
+                    f64::INFINITY
+                };
+                self.sol.lambda.get(j).copied().unwrap_or(0.0).clamp(0.0, cap)
+            })
+            .collect();
+        let z0 = self.z.clone();
+        let states0 = self.states.clone();
+        // Step in scaled units: the scaled variables are all of order one.
+        let step = 1e-5;
+        let lagrangian_gradient = |planner: &mut Self, b: usize, sign: f64| -> Vec<f64> {
+            planner.z.copy_from_slice(&z0);
+            planner.z[b] += sign * step * planner.scale[b];
+            planner.build_qp_on_simulated();
+            (0..nz)
+                .map(|a| planner.qp.q[a] + (0..m).map(|j| lambda[j] * planner.qp.a[j * ld + a]).sum::<f64>())
+                .collect()
+        };
+        let mut hess = faer::Mat::<f64>::zeros(nz, nz);
+        for b in 0..nz {
+            let plus = lagrangian_gradient(self, b, 1.0);
+            let minus = lagrangian_gradient(self, b, -1.0);
+            for a in 0..nz {
+                hess[(a, b)] = (plus[a] - minus[a]) / (2.0 * step);
+            }
+        }
+        self.z.copy_from_slice(&z0);
+        self.states.copy_from_slice(&states0);
+        self.preds_fresh = false;
+        self.linearise();
+        self.build_qp();
+        let sym = faer::Mat::<f64>::from_fn(nz, nz, |a, b| 0.5 * (hess[(a, b)] + hess[(b, a)]));
+        let reg = self.s.solver.regularisation;
+        let Ok(eig) = sym.self_adjoint_eigen(faer::Side::Lower) else {
+            return; // keep Gauss-Newton for this iteration
+        };
+        let (u, s) = (eig.U(), eig.S().column_vector());
+        for a in 0..nz {
+            for b in 0..nz {
+                let mut v = 0.0;
+                for k in 0..nz {
+                    v += u[(a, k)] * s[k].max(0.0) * u[(b, k)];
+                }
+                self.qp.p[a * ld + b] = v + if a == b { reg } else { 0.0 };
+            }
+        }
     }
 
     /// The merit decrease the QP predicts for its full step (scaled units): `-(q^T x + x^T P x / 2)` minus the
@@ -1548,19 +1661,24 @@ impl Planner {
         st
     }
 
+    /// Simulates the states of the current decision vector (no defects), then linearises and builds the QP there.
+    fn build_qp_on_simulated(&mut self) {
+        let z = std::mem::take(&mut self.z);
+        let mut st = std::mem::take(&mut self.states);
+        self.simulate(&z, &mut st);
+        self.z = z;
+        self.states = st;
+        self.preds_fresh = false;
+        self.linearise();
+        self.build_qp();
+    }
+
     /// Diagnostics for tests: linearises at decision vector `z` (on the simulated trajectory, so no defects)
     /// for the last call's state, belief and impedance, and returns the condensed objective gradient, the
     /// Gauss-Newton Hessian and the constraint rows in physical units (allocates).
     pub fn linearisation_at(&mut self, z: &[f64]) -> Linearisation {
         self.z.copy_from_slice(z);
-        let zz = std::mem::take(&mut self.z);
-        let mut st = std::mem::take(&mut self.states);
-        self.simulate(&zz, &mut st);
-        self.z = zz;
-        self.states = st;
-        self.preds_fresh = false;
-        self.linearise();
-        self.build_qp();
+        self.build_qp_on_simulated();
         let (nz, ld, m) = (self.nz, self.qp.ld, self.qp.m);
         let reg = self.s.solver.regularisation;
         let mut hess = vec![0.0; nz * nz];

@@ -248,6 +248,9 @@ pub fn builtin_problem(horizon: usize, dt: f64, use_gp: bool) -> Result<ProblemF
     let mut settings = PlannerSettings {
         horizon,
         dt,
+        // The benchmark plans on the GP hinge smoothed over 0.5 mm, the width the README's convergence figures
+        // were measured with; the service's default is the exact hinge (0), see the README.
+        hinge_smoothing: 5e-4,
         ..PlannerSettings::default()
     };
     settings.chance.bound = vec![11.8; 3];

@@ -15,6 +15,10 @@
 #![allow(clippy::needless_range_loop)]
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{LltRegularization, cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::cholesky::llt::solve::{solve_in_place, solve_in_place_scratch};
+use faer::{MatMut, MatRef, Par};
 
 /// A dense QP of the form in the module docs. Matrices are row-major; `p` is the full symmetric matrix.
 #[derive(Debug, Clone, Default)]
@@ -137,6 +141,10 @@ impl QpSolution {
     }
 }
 
+const ROW_INACTIVE: i8 = 0;
+const ROW_ACTIVE: i8 = 1;
+const ROW_VIOLATED: i8 = 2;
+
 /// The dense interior-point solver's workspace (allocated once).
 pub struct DenseIpm {
     ld: usize,
@@ -160,10 +168,28 @@ pub struct DenseIpm {
     rx: Vec<f64>,
     // Affine-step copies for the Mehrotra corrector.
     aff: Vec<f64>,
+    factor: Factor,
+    // Active set of the last solve: bounds (-1 lower, +1 upper, 0 free), the free indices, and the rows
+    // (ROW_INACTIVE, ROW_ACTIVE: a^T x = b, ROW_VIOLATED: a soft row paying its penalty).
+    active: Vec<i8>,
+    free: Vec<usize>,
+    row_state: Vec<i8>,
+    active_rows: Vec<usize>,
+    // Per active row e, `K_FF^-1 a_e` over the free variables (row-major, leading dimension `ld`).
+    row_solves: Vec<f64>,
+    // The active rows' Schur complement `A_E K_FF^-1 A_E^T` (leading dimension `m_ld`) and its factor.
+    schur: Vec<f64>,
+    schur_rhs: Vec<f64>,
+    schur_factor: Factor,
+    m_ld: usize,
+    active_valid: bool,
     /// Convergence tolerance. Default 1e-9.
     pub tolerance: f64,
     /// Iteration limit. Default 60.
     pub max_iterations: usize,
+    /// Factorisations the active-set method may take before the interior point takes over; 0 disables it.
+    /// Default 4.
+    pub active_set_iterations: usize,
 }
 
 impl DenseIpm {
@@ -189,13 +215,273 @@ impl DenseIpm {
             dzu: vec![0.0; n_cap],
             rx: vec![0.0; n_cap],
             aff: vec![0.0; 4 * n_cap + 4 * m],
+            factor: Factor::new(n_cap),
+            active: vec![0; n_cap],
+            free: vec![0; n_cap],
+            row_state: vec![ROW_INACTIVE; m],
+            active_rows: vec![0; m],
+            row_solves: vec![0.0; m * n_cap],
+            schur: vec![0.0; m * m],
+            schur_rhs: vec![0.0; m],
+            schur_factor: Factor::new(m),
+            m_ld: m,
+            active_valid: false,
             tolerance: 1e-9,
             max_iterations: 60,
+            active_set_iterations: 4,
         }
     }
 
+    /// Forgets the active set of the last solve (the next solve starts with the interior point).
+    pub fn forget_active_set(&mut self) {
+        self.active_valid = false;
+    }
+
     /// Solves `qp` into `sol`. Allocation-free.
+    ///
+    /// The QP is first tried with a primal-dual active-set method (the semismooth Newton method of box QPs,
+    /// extended to the rows: each row inactive, active `a^T x = b`, or, soft, violated and paying its
+    /// penalty) started from the active set of the previous solve: between SQP iterations, and between
+    /// consecutive warm-started planner calls, the set of inputs at their bounds and of rows at their limits
+    /// rarely changes, and the method then ends after one factorisation of the free block instead of the
+    /// interior point's 6-10. It returns only a point that meets the KKT conditions; if it does not settle
+    /// within [`Self::active_set_iterations`] factorisations, the interior point solves the QP as before.
     pub fn solve(&mut self, qp: &DenseQp, sol: &mut QpSolution) {
+        if self.active_valid && self.active_set_iterations > 0 && self.solve_active_set(qp, sol) {
+            return;
+        }
+        self.solve_ipm(qp, sol);
+        // Record the active set: a bound or row is active where its multiplier exceeds its slack, a soft row
+        // violated where its slack variable exceeds the slack variable's multiplier.
+        self.active_valid = sol.status == QpStatus::Solved;
+        if self.active_valid {
+            for i in 0..qp.n {
+                let (sl, su) = (sol.x[i] - qp.lb[i], qp.ub[i] - sol.x[i]);
+                self.active[i] = if sol.z_lower[i] > sl {
+                    -1
+                } else if sol.z_upper[i] > su {
+                    1
+                } else {
+                    0
+                };
+            }
+            let (n, ld) = (qp.n, qp.ld);
+            for j in 0..qp.m {
+                let ax = dot(&qp.a[j * ld..j * ld + n], &sol.x[..n]);
+                let slack = (qp.b[j] - ax + sol.sigma[j]).max(0.0);
+                let soft = qp.penalty[j] > 0.0;
+                self.row_state[j] = if soft && sol.sigma[j] > qp.penalty[j] - sol.lambda[j] {
+                    ROW_VIOLATED
+                } else if sol.lambda[j] > slack {
+                    ROW_ACTIVE
+                } else {
+                    ROW_INACTIVE
+                };
+            }
+        }
+    }
+
+    /// The primal-dual active-set method for the QP from `self.active` and `self.row_state`. Returns true
+    /// (and fills `sol`) when an active set is consistent: the free variables' Newton solution lies within
+    /// their bounds and satisfies the inactive rows, every active bound's multiplier has the right sign, and
+    /// every active row's multiplier lies in `[0, penalty]` (`[0, inf)` for a hard row).
+    fn solve_active_set(&mut self, qp: &DenseQp, sol: &mut QpSolution) -> bool {
+        let (n, m, ld, m_ld) = (qp.n, qp.m, qp.ld, self.m_ld);
+        for it in 0..self.active_set_iterations {
+            let x = &mut sol.x;
+            // x on the active bounds; the free block's Newton system with the active rows as equalities:
+            // K x_F + A_EF^T lambda_E = r,  A_EF x_F = b_E - A_EA x_A,  K = P_FF,
+            // r = -(q_F + P_FA x_A + sum over violated rows of penalty a_F).
+            let mut nf = 0;
+            for i in 0..n {
+                match self.active[i] {
+                    -1 => x[i] = qp.lb[i],
+                    1 => x[i] = qp.ub[i],
+                    _ => {
+                        self.free[nf] = i;
+                        nf += 1;
+                    }
+                }
+            }
+            let mut ne = 0;
+            for j in 0..m {
+                if self.row_state[j] == ROW_ACTIVE {
+                    self.active_rows[ne] = j;
+                    ne += 1;
+                }
+            }
+            for (a, &i) in self.free[..nf].iter().enumerate() {
+                let prow = &qp.p[i * ld..i * ld + n];
+                let mut r = -qp.q[i];
+                for k in 0..n {
+                    if self.active[k] != 0 {
+                        r -= prow[k] * x[k];
+                    }
+                }
+                for j in 0..m {
+                    if self.row_state[j] == ROW_VIOLATED {
+                        r -= qp.penalty[j] * qp.a[j * ld + i];
+                    }
+                }
+                self.rhs[a] = r;
+                for (b, &k) in self.free[..=a].iter().enumerate() {
+                    self.kkt[a * ld + b] = prow[k];
+                    self.kkt[b * ld + a] = prow[k];
+                }
+            }
+            if !self.factor.factor(&mut self.kkt, nf, ld) {
+                return false;
+            }
+            self.factor.solve(&self.kkt, nf, ld, &mut self.rhs);
+            if ne > 0 {
+                // Y_e = K^-1 a_e,F; S = A_EF Y; S lambda_E = A_EF x0 - (b_E - A_EA x_A); x_F = x0 - Y lambda_E.
+                for e in 0..ne {
+                    let j = self.active_rows[e];
+                    let y = &mut self.row_solves[e * ld..e * ld + nf];
+                    for (a, &i) in self.free[..nf].iter().enumerate() {
+                        y[a] = qp.a[j * ld + i];
+                    }
+                    self.factor.solve(&self.kkt, nf, ld, y);
+                }
+                for e in 0..ne {
+                    let j = self.active_rows[e];
+                    let row = &qp.a[j * ld..j * ld + n];
+                    let mut c = -qp.b[j];
+                    for (a, &i) in self.free[..nf].iter().enumerate() {
+                        c += row[i] * self.rhs[a];
+                    }
+                    for k in 0..n {
+                        if self.active[k] != 0 {
+                            c += row[k] * x[k];
+                        }
+                    }
+                    self.schur_rhs[e] = c;
+                    for f in 0..=e {
+                        let yf = &self.row_solves[f * ld..f * ld + nf];
+                        let mut v = 0.0;
+                        for (a, &i) in self.free[..nf].iter().enumerate() {
+                            v += row[i] * yf[a];
+                        }
+                        self.schur[e * m_ld + f] = v;
+                        self.schur[f * m_ld + e] = v;
+                    }
+                }
+                if !self.schur_factor.factor(&mut self.schur, ne, m_ld) {
+                    return false;
+                }
+                self.schur_factor
+                    .solve(&self.schur, ne, m_ld, &mut self.schur_rhs);
+                for e in 0..ne {
+                    let l = self.schur_rhs[e];
+                    let y = &self.row_solves[e * ld..e * ld + nf];
+                    for a in 0..nf {
+                        self.rhs[a] -= l * y[a];
+                    }
+                }
+            }
+            for (a, &i) in self.free[..nf].iter().enumerate() {
+                x[i] = self.rhs[a];
+            }
+            // Row multipliers and slacks of this set.
+            for j in 0..m {
+                sol.lambda[j] = 0.0;
+                sol.sigma[j] = 0.0;
+            }
+            for e in 0..ne {
+                sol.lambda[self.active_rows[e]] = self.schur_rhs[e];
+            }
+            let mut changed = false;
+            let mut finite = true;
+            for j in 0..m {
+                let row = &qp.a[j * ld..j * ld + n];
+                let r = dot(row, &x[..n]) - qp.b[j];
+                let scale = qp.b[j].abs() + row.iter().zip(&x[..n]).map(|(a, x)| (a * x).abs()).sum::<f64>();
+                finite &= r.is_finite();
+                let soft = qp.penalty[j] > 0.0;
+                let next = match self.row_state[j] {
+                    ROW_VIOLATED => {
+                        sol.lambda[j] = qp.penalty[j];
+                        sol.sigma[j] = r.max(0.0);
+                        if r < 0.0 { ROW_ACTIVE } else { ROW_VIOLATED }
+                    }
+                    ROW_ACTIVE => {
+                        let l = sol.lambda[j];
+                        // The equality must hold: a dependent set of active rows cannot be solved for.
+                        // (NaN-safe: a non-finite residual fails it too.)
+                        if r.is_nan() || r.abs() > 1e-9 * (1.0 + scale) {
+                            return false;
+                        }
+                        if l < 0.0 {
+                            ROW_INACTIVE
+                        } else if soft && l > qp.penalty[j] {
+                            ROW_VIOLATED
+                        } else {
+                            ROW_ACTIVE
+                        }
+                    }
+                    _ if r > 0.0 => ROW_ACTIVE,
+                    _ => ROW_INACTIVE,
+                };
+                if next != self.row_state[j] {
+                    changed = true;
+                    self.row_state[j] = next;
+                }
+            }
+            // Bound multipliers from the gradient g = P x + q + A^T lambda (g = z_l - z_u).
+            for i in 0..n {
+                let prow = &qp.p[i * ld..i * ld + n];
+                let mut g = qp.q[i] + dot(prow, &x[..n]);
+                let mut scale =
+                    qp.q[i].abs() + prow.iter().zip(&x[..n]).map(|(p, x)| (p * x).abs()).sum::<f64>();
+                for j in 0..m {
+                    g += qp.a[j * ld + i] * sol.lambda[j];
+                    scale += (qp.a[j * ld + i] * sol.lambda[j]).abs();
+                }
+                finite &= g.is_finite() && x[i].is_finite();
+                let (zl, zu) = match self.active[i] {
+                    -1 => (g.max(0.0), 0.0),
+                    1 => (0.0, (-g).max(0.0)),
+                    _ => {
+                        // Stationarity of a free variable holds by construction, up to the factorisation.
+                        finite &= g.abs() <= 1e-8 * (1.0 + scale);
+                        (0.0, 0.0)
+                    }
+                };
+                sol.z_lower[i] = zl;
+                sol.z_upper[i] = zu;
+                // The primal-dual active-set update (c = 1, scaled units): a free variable outside its box
+                // becomes active there, an active bound whose multiplier has the wrong sign is released (or,
+                // pulled across the whole box, becomes the opposite bound).
+                let width = qp.ub[i] - qp.lb[i];
+                let next = match self.active[i] {
+                    0 if x[i] < qp.lb[i] => -1,
+                    0 if x[i] > qp.ub[i] => 1,
+                    0 => 0,
+                    -1 if g >= 0.0 => -1,
+                    -1 if -g > width => 1,
+                    -1 => 0,
+                    _ if g <= 0.0 => 1,
+                    _ if g > width => -1,
+                    _ => 0,
+                };
+                if next != self.active[i] {
+                    changed = true;
+                    self.active[i] = next;
+                }
+            }
+            if !finite {
+                return false;
+            }
+            if !changed {
+                sol.iterations = it + 1;
+                sol.status = QpStatus::Solved;
+                return true;
+            }
+        }
+        false
+    }
+
+    fn solve_ipm(&mut self, qp: &DenseQp, sol: &mut QpSolution) {
         let (n, m, ld) = (qp.n, qp.m, qp.ld);
         debug_assert_eq!(ld, self.ld);
         let x = &mut sol.x;
@@ -237,10 +523,7 @@ impl DenseIpm {
             // Residuals.
             let mut rx_max = 0.0f64;
             for i in 0..n {
-                let mut r = qp.q[i] - zl[i] + zu[i];
-                for k in 0..n {
-                    r += qp.p[i * ld + k] * x[k];
-                }
+                let mut r = qp.q[i] - zl[i] + zu[i] + dot(&qp.p[i * ld..i * ld + n], &x[..n]);
                 for j in 0..m {
                     r += qp.a[j * ld + i] * lam[j];
                 }
@@ -251,10 +534,7 @@ impl DenseIpm {
             let mut rs_max = 0.0f64;
             let mut mu = 0.0;
             for j in 0..m {
-                let mut ax = 0.0;
-                for k in 0..n {
-                    ax += qp.a[j * ld + k] * x[k];
-                }
+                let ax = dot(&qp.a[j * ld..j * ld + n], &x[..n]);
                 self.ax[j] = ax;
                 let rr = ax - sig[j] + self.s[j] - qp.b[j];
                 rr_max = rr_max.max(rr.abs());
@@ -304,9 +584,9 @@ impl DenseIpm {
                         continue;
                     }
                     let wai = w * ai;
-                    let row = &mut self.kkt[i * ld..i * ld + n];
-                    for k in 0..=i {
-                        row[k] += wai * aj[k];
+                    let row = &mut self.kkt[i * ld..i * ld + i + 1];
+                    for (r, a) in row.iter_mut().zip(&aj[..=i]) {
+                        *r += wai * a;
                     }
                 }
             }
@@ -315,7 +595,7 @@ impl DenseIpm {
                     self.kkt[k * ld + i] = self.kkt[i * ld + k];
                 }
             }
-            if !cholesky(&mut self.kkt, n, ld) {
+            if !self.factor.factor(&mut self.kkt, n, ld) {
                 sol.status = if acceptable {
                     QpStatus::IterationLimit
                 } else {
@@ -370,15 +650,12 @@ impl DenseIpm {
                     }
                     self.rhs[i] = r;
                 }
-                chol_solve(&self.kkt, n, ld, &mut self.rhs);
+                self.factor.solve(&self.kkt, n, ld, &mut self.rhs);
                 self.dx[..n].copy_from_slice(&self.rhs[..n]);
                 // Recover the other directions.
                 for j in 0..m {
                     let soft = qp.penalty[j] > 0.0;
-                    let mut adx = 0.0;
-                    for k in 0..n {
-                        adx += qp.a[j * ld + k] * self.dx[k];
-                    }
+                    let adx = dot(&qp.a[j * ld..j * ld + n], &self.dx[..n]);
                     let dl = self.omega[j] * (adx + self.beta[j]);
                     self.dl[j] = dl;
                     let rcr = rc(
@@ -515,41 +792,56 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-/// In-place Cholesky `K = L L^T` (row-oriented, lower triangle of row-major `k` with leading dimension `ld`);
-/// numerically semidefinite pivots get a tiny shift. Returns false on a non-finite pivot.
-fn cholesky(k: &mut [f64], n: usize, ld: usize) -> bool {
-    let maxdiag = (0..n).fold(0.0f64, |a, i| a.max(k[i * ld + i].abs())).max(1e-300);
-    for i in 0..n {
-        let (before, rest) = k.split_at_mut(i * ld);
-        let ri = &mut rest[..ld];
-        for j in 0..i {
-            let rj = &before[j * ld..j * ld + j + 1];
-            let s = ri[j] - dot(&ri[..j], &rj[..j]);
-            ri[j] = s / rj[j];
-        }
-        let mut s = ri[i] - dot(&ri[..i], &ri[..i]);
-        if s <= 1e-14 * maxdiag {
-            s = s.max(0.0) + 1e-12 * maxdiag;
-        }
-        if !s.is_finite() {
-            return false;
-        }
-        ri[i] = s.sqrt();
-    }
-    true
+/// The normal matrix's Cholesky factorisation and solves, with faer (blocked, SIMD by runtime dispatch) on
+/// preallocated storage: `k` is the symmetric `n x n` matrix with leading dimension `ld` (as faer reads a
+/// column-major lower triangle, and `k` is symmetric, the row-major layout serves as it is).
+struct Factor {
+    stack: MemBuffer,
 }
 
-fn chol_solve(l: &[f64], n: usize, ld: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let s = b[i] - dot(&l[i * ld..i * ld + i], &b[..i]);
-        b[i] = s / l[i * ld + i];
-    }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for p in i + 1..n {
-            s -= l[p * ld + i] * b[p];
+impl Factor {
+    fn new(n_cap: usize) -> Self {
+        let req = cholesky_in_place_scratch::<f64>(n_cap, Par::Seq, Default::default())
+            .or(solve_in_place_scratch::<f64>(n_cap, 1, Par::Seq));
+        Self {
+            stack: MemBuffer::new(req),
         }
-        b[i] = s / l[i * ld + i];
+    }
+
+    /// In-place `K = L L^T`; numerically semidefinite pivots (below 1e-14 of the largest diagonal) are set to
+    /// 1e-12 of it. Returns false on a non-finite or failed factorisation.
+    fn factor(&mut self, k: &mut [f64], n: usize, ld: usize) -> bool {
+        if n == 0 {
+            return true;
+        }
+        let maxdiag = (0..n).fold(0.0f64, |a, i| a.max(k[i * ld + i].abs())).max(1e-300);
+        if !maxdiag.is_finite() {
+            return false;
+        }
+        let a = MatMut::from_column_major_slice_with_stride_mut(&mut k[..(n - 1) * ld + n], n, n, ld);
+        let reg = LltRegularization {
+            dynamic_regularization_delta: 1e-12 * maxdiag,
+            dynamic_regularization_epsilon: 1e-14 * maxdiag,
+        };
+        let ok = cholesky_in_place(
+            a,
+            reg,
+            Par::Seq,
+            MemStack::new(&mut self.stack),
+            Default::default(),
+        )
+        .is_ok();
+        ok && (0..n).all(|i| k[i * ld + i].is_finite())
+    }
+
+    /// Solves `L L^T x = b` in place with the factor of [`Self::factor`].
+    fn solve(&mut self, l: &[f64], n: usize, ld: usize, b: &mut [f64]) {
+        if n == 0 {
+            return;
+        }
+        let lm = MatRef::from_column_major_slice_with_stride(&l[..(n - 1) * ld + n], n, n, ld);
+        let rhs = MatMut::from_column_major_slice_mut(&mut b[..n], n, 1);
+        solve_in_place(lm, rhs, Par::Seq, MemStack::new(&mut self.stack));
     }
 }
 

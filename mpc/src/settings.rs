@@ -72,6 +72,22 @@ pub enum QpBackend {
     Clarabel,
 }
 
+/// The Hessian of each SQP iteration's QP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HessianKind {
+    /// Gauss-Newton `sum 2 w J^T J` over the least-squares costs, plus the exact curvature where Gauss-Newton
+    /// sees none (covariance trace and disturbance over `(M, D)`, the well-damped row with its multiplier).
+    /// Positive semidefinite by construction, first derivatives only, allocation-free: what runs online.
+    #[default]
+    GaussNewton,
+    /// The exact Hessian of the Lagrangian (costs plus every row weighted by the last QP's multiplier), by
+    /// central differences of the exact condensed gradient over the single-shooting trajectory, projected onto
+    /// the positive semidefinite cone by its eigenvalues. Costs `2 nz` linearisations per iteration and
+    /// allocates: an offline reference to measure Gauss-Newton against, not a real-time path.
+    Exact,
+}
+
 /// Bounds and rate limits on the decision variables (REFERENCE section 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -276,6 +292,8 @@ pub struct SolverSettings {
     pub qp_max_iterations: usize,
     /// Levenberg regularisation added to the Gauss-Newton Hessian (scaled units). Default 1e-8.
     pub regularisation: f64,
+    /// The QP's Hessian: Gauss-Newton (default) or the exact one, for comparison (mpc/README.md, "Solver").
+    pub hessian: HessianKind,
     /// In RTI mode, backtrack the one step on the merit of the simulated trajectory (true) or take the full
     /// step with the linearised states (false, classic RTI). Default true.
     pub rti_line_search: bool,
@@ -290,6 +308,7 @@ impl Default for SolverSettings {
             qp_backend: QpBackend::Dense,
             qp_max_iterations: 60,
             regularisation: 1e-8,
+            hessian: HessianKind::GaussNewton,
             rti_line_search: true,
         }
     }
@@ -319,6 +338,11 @@ pub struct PlannerSettings {
     pub well_damped: WellDamped,
     /// Solver.
     pub solver: SolverSettings,
+    /// Width (m) over which the planner smooths the kink of every GP hinge mean (eq. 3) with a softplus
+    /// ([`comanip_models::ModelSet::with_hinge_smoothing`]); 0 (the default) plans on the exact hinge; 5e-4 m is the width measured in the README.
+    /// A trajectory that touches a stiff surface straddles the kink, where the exact hinge's slope jumps by
+    /// the contact stiffness and the SQP's steps cycle without converging (see the README).
+    pub hinge_smoothing: f64,
 }
 
 impl Default for PlannerSettings {
@@ -334,6 +358,7 @@ impl Default for PlannerSettings {
             chance: ChanceConstraint::default(),
             well_damped: WellDamped::default(),
             solver: SolverSettings::default(),
+            hinge_smoothing: 0.0,
         }
     }
 }
@@ -402,6 +427,12 @@ impl PlannerSettings {
             "1..=100",
         )?;
         c.range("dt", self.dt, self.dt > 0.0 && self.dt <= 1.0, "(0, 1] s")?;
+        c.range(
+            "hinge_smoothing",
+            self.hinge_smoothing,
+            (0.0..=0.01).contains(&self.hinge_smoothing),
+            "[0, 0.01] m",
+        )?;
         let b = &self.bounds;
         c.axes("bounds.force_reference", &b.force_reference, |x| x > 0.0, "> 0 N")?;
         c.range("bounds.mass_min", b.mass_min, b.mass_min > 0.0, "> 0 kg")?;

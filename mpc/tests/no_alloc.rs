@@ -1,30 +1,12 @@
-//! The dense-QP planner call allocates nothing after the first call (a counting global allocator).
-// The counting allocator needs `unsafe impl GlobalAlloc`; it only forwards to the system allocator.
-#![allow(unsafe_code)]
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+//! The dense-QP planner call allocates nothing after the first call (the test thread's allocations, counted by
+//! `comanip-alloc-counter`).
 
 use comanip_mpc::{
     Planner, PlannerInput, PlannerModel, PlannerSettings, SolveMode, builtin_analytic_mode, builtin_gp_models,
 };
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwards the caller's layout to the system allocator unchanged.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` was allocated by `System` with this layout (see `alloc`).
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: comanip_alloc_counter::Counting = comanip_alloc_counter::Counting;
 
 #[test]
 fn planner_calls_do_not_allocate() {
@@ -68,11 +50,11 @@ fn planner_calls_do_not_allocate() {
         for k in 0..3 {
             run(&mut p, k);
         }
-        let before = ALLOCS.load(Ordering::Relaxed);
+        let before = comanip_alloc_counter::this_thread();
         for k in 3..40 {
             run(&mut p, k);
         }
-        let n = ALLOCS.load(Ordering::Relaxed) - before;
+        let n = comanip_alloc_counter::this_thread() - before;
         assert_eq!(n, 0, "{mode:?} (GP: {use_gp}): {n} allocations in 37 calls");
     }
 }
