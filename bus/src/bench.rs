@@ -1,9 +1,20 @@
 //! The bus benchmark (`comanip bench bus`): CDR encode/decode cost and pub/sub round trips.
 //!
 //! Round trips run between two processes: this one pings on `comanip/<cell>/bench/ping`, a second process
-//! ([`serve_pong`]) publishes every ping back on `comanip/<cell>/bench/pong`. The command line starts the second
-//! process and, for the "busy" figures, low-priority CPU burners that keep both cores from idling (on these VMs
-//! an idle core's wake-up adds about 100 us; REFERENCE section 6).
+//! ([`serve_pong`]) publishes every ping back on `comanip/<cell>/bench/pong` from its subscriber callback. The
+//! command line starts the second process and, for the "busy" figures, low-priority CPU burners that keep both
+//! cores from idling (on these VMs an idle core's wake-up adds about 100 us; REFERENCE section 6).
+//!
+//! How a round trip is timed ([`Wait`]): the clock starts before the ping's `put` and, for the reported
+//! figures ([`Wait::Block`]), stops at the first instruction of the pong's subscriber callback (zenoh's
+//! receive thread), with the pinging thread blocked on the pong channel meanwhile: the bus's round trip, as a
+//! service that handles samples in its callback sees it, without the pinging thread's own futex wake-up.
+//! Two comparison rows for 64 B: [`Wait::Wakeup`] stops the clock when the blocked pinging thread has woken
+//! (the method of earlier reports: the wake-up is counted), [`Wait::BusyPoll`] polls the channel for
+//! [`SPIN`] (yielding between polls) before blocking, as `z_ping`-style benchmarks keep their thread hot.
+//! On this 2-core VM with other load, polling took the core from zenoh's receive threads and, in three of
+//! four runs, lengthened the tail (p99 0.13-2.9 ms against 51-126 us blocking), so it is not the reported
+//! method.
 
 use std::fmt;
 use std::time::{Duration, Instant};
@@ -15,6 +26,21 @@ use serde::Serialize;
 
 use crate::publisher::declare_publisher;
 use crate::{Bus, BusError, RawPublisher, Subscription};
+
+/// How long the pinging thread polls the pong channel before blocking ([`Wait::BusyPoll`]).
+pub const SPIN: Duration = Duration::from_micros(200);
+
+/// How the pinging thread waits for a pong and where the clock stops.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Wait {
+    /// Block on the channel; time at the pong's callback (the reported figures).
+    Block,
+    /// Poll the channel for [`SPIN`], yielding between polls, then block; time at the pong's callback.
+    BusyPoll,
+    /// Block on the channel; time when the pinging thread has woken (earlier reports' method).
+    Wakeup,
+}
 
 const BENCH_QOS: Qos = Qos {
     priority: Priority::DataHigh,
@@ -62,6 +88,26 @@ pub struct BusReport {
     pub roundtrip_plan_busy_p50_us: f64,
     /// ... 99th percentile, us.
     pub roundtrip_plan_busy_p99_us: f64,
+    /// Round trip of a 64-byte payload with idle CPUs, the pinging thread polling the pong channel for
+    /// [`SPIN`] before blocking ([`Wait::BusyPoll`]): median, us.
+    pub roundtrip_64b_idle_polling_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub roundtrip_64b_idle_polling_p99_us: f64,
+    /// The same with busy CPUs: median, us.
+    pub roundtrip_64b_busy_polling_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub roundtrip_64b_busy_polling_p99_us: f64,
+    /// Round trip of a 64-byte payload with idle CPUs timed when the blocked pinging thread has woken
+    /// ([`Wait::Wakeup`], the earlier method): median, us.
+    pub roundtrip_64b_idle_wakeup_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub roundtrip_64b_idle_wakeup_p99_us: f64,
+    /// The same with busy CPUs: median, us.
+    pub roundtrip_64b_busy_wakeup_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub roundtrip_64b_busy_wakeup_p99_us: f64,
+    /// How long the pinging thread polls before blocking in the `polling` figures, us.
+    pub roundtrip_spin_us: f64,
     /// Round trips measured per figure.
     pub roundtrip_samples: usize,
     /// Pings lost over all runs.
@@ -77,8 +123,9 @@ impl fmt::Display for BusReport {
         )?;
         writeln!(
             f,
-            "round trip between two processes on loopback, {} samples each (us):",
-            self.roundtrip_samples
+            "round trip between two processes on loopback, {} samples each (us; timed to the pong's callback; \
+             polling: {:.0} us before blocking; wake-up: timed when the pinger has woken):",
+            self.roundtrip_samples, self.roundtrip_spin_us
         )?;
         writeln!(f, "{:<22} {:>10} {:>10}", "payload / CPUs", "p50", "p99")?;
         let rows = [
@@ -101,6 +148,26 @@ impl fmt::Display for BusReport {
                 &*format!("plan {} B, busy", self.plan_payload_bytes),
                 self.roundtrip_plan_busy_p50_us,
                 self.roundtrip_plan_busy_p99_us,
+            ),
+            (
+                "64 B, idle, polling",
+                self.roundtrip_64b_idle_polling_p50_us,
+                self.roundtrip_64b_idle_polling_p99_us,
+            ),
+            (
+                "64 B, busy, polling",
+                self.roundtrip_64b_busy_polling_p50_us,
+                self.roundtrip_64b_busy_polling_p99_us,
+            ),
+            (
+                "64 B, idle, wake-up",
+                self.roundtrip_64b_idle_wakeup_p50_us,
+                self.roundtrip_64b_idle_wakeup_p99_us,
+            ),
+            (
+                "64 B, busy, wake-up",
+                self.roundtrip_64b_busy_wakeup_p50_us,
+                self.roundtrip_64b_busy_wakeup_p99_us,
             ),
         ];
         for (name, p50, p99) in rows {
@@ -195,7 +262,10 @@ pub fn wait_for_pong(bus: &Bus, timeout: Duration) -> Result<bool, BusError> {
     let run = Pinger::new(bus)?;
     let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
-        if run.round_trip(&[0u8; 16], Duration::from_millis(100)).is_some() {
+        if run
+            .round_trip(&[0u8; 16], Duration::from_millis(100), Wait::Block)
+            .is_some()
+        {
             return Ok(true);
         }
     }
@@ -204,7 +274,8 @@ pub fn wait_for_pong(bus: &Bus, timeout: Duration) -> Result<bool, BusError> {
 
 struct Pinger {
     ping: RawPublisher,
-    pongs: flume::Receiver<Vec<u8>>,
+    /// Pongs with the instant their callback started.
+    pongs: flume::Receiver<(Instant, Vec<u8>)>,
     _subscription: Subscription,
 }
 
@@ -214,7 +285,8 @@ impl Pinger {
         let ping = RawPublisher::new(declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?, key);
         let (tx, pongs) = flume::bounded(1024);
         let subscription = bus.subscribe_raw(&bench_key(bus, "pong"), move |sample| {
-            let _ = tx.try_send(sample.payload);
+            let arrived = Instant::now();
+            let _ = tx.try_send((arrived, sample.payload));
         })?;
         Ok(Self {
             ping,
@@ -223,30 +295,57 @@ impl Pinger {
         })
     }
 
-    fn round_trip(&self, payload: &[u8], timeout: Duration) -> Option<Duration> {
+    /// One ping; the time from before the `put` to the start of the matching pong's callback (or, with
+    /// [`Wait::Wakeup`], to the pinging thread's return from the channel).
+    fn round_trip(&self, payload: &[u8], timeout: Duration, wait: Wait) -> Option<Duration> {
         while self.pongs.try_recv().is_ok() {}
         let start = Instant::now();
         self.ping.put(payload).ok()?;
         let deadline = start + timeout;
+        let spin_until = match wait {
+            Wait::BusyPoll => start + SPIN,
+            Wait::Block | Wait::Wakeup => start,
+        };
         loop {
-            let left = deadline.checked_duration_since(Instant::now())?;
-            let pong = self.pongs.recv_timeout(left).ok()?;
+            let (arrived, pong) = match self.pongs.try_recv() {
+                Ok(p) => p,
+                Err(flume::TryRecvError::Disconnected) => return None,
+                Err(flume::TryRecvError::Empty) if Instant::now() < spin_until => {
+                    // Yield rather than spin in place: the core stays out of idle, but zenoh's receive
+                    // thread (or the pong process) can run on it when the other core is taken.
+                    std::thread::yield_now();
+                    continue;
+                }
+                Err(flume::TryRecvError::Empty) => {
+                    let left = deadline.checked_duration_since(Instant::now())?;
+                    self.pongs.recv_timeout(left).ok()?
+                }
+            };
             if pong.len() == payload.len() && pong[..8] == payload[..8] {
-                return Some(start.elapsed());
+                return Some(match wait {
+                    Wait::Wakeup => start.elapsed(),
+                    Wait::Block | Wait::BusyPoll => arrived.saturating_duration_since(start),
+                });
             }
         }
     }
 }
 
-/// `samples` round trips of a `payload_bytes` payload (at least 8) against a running [`serve_pong`].
-pub fn round_trips(bus: &Bus, payload_bytes: usize, samples: usize) -> Result<RoundTrip, BusError> {
+/// `samples` round trips of a `payload_bytes` payload (at least 8) against a running [`serve_pong`], the
+/// pinging thread waiting as `wait` says.
+pub fn round_trips(
+    bus: &Bus,
+    payload_bytes: usize,
+    samples: usize,
+    wait: Wait,
+) -> Result<RoundTrip, BusError> {
     let pinger = Pinger::new(bus)?;
     let mut payload = vec![0xa5u8; payload_bytes.max(8)];
     let mut times = Vec::with_capacity(samples);
     let mut lost = 0;
     for i in 0..samples + samples / 10 {
         payload[..8].copy_from_slice(&(i as u64).to_le_bytes());
-        match pinger.round_trip(&payload, Duration::from_secs(1)) {
+        match pinger.round_trip(&payload, Duration::from_secs(1), wait) {
             // The first tenth warms up caches and routes and is not counted.
             Some(t) if i >= samples / 10 => times.push(t.as_secs_f64() * 1e6),
             Some(_) => {}

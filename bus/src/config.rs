@@ -10,6 +10,23 @@ use crate::BusError;
 /// Where a cell's router listens unless told otherwise; peers connect there by default.
 pub const DEFAULT_ROUTER_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
+/// Transmit queue settings of comanip's default configuration (a `--zenoh-config` file should carry the same).
+///
+/// The queue of a priority holds `size` batches of up to 64 KiB, allocated when used; a message that finds none
+/// free waits up to `wait_before_drop` µs and is then dropped (every 1 kHz stream drops rather than blocks). The
+/// cell's 1 kHz sensor streams put about 0.65 MB/s on `data_high`, so each batch holds about 0.1 s of them on a
+/// stalled link; the priorities of commands, plans and sensors get four batches instead of zenoh's two. The wait
+/// stays zenoh's 1 ms: the longest a 1 kHz publisher is held, and only once its queue is full.
+pub const TX_QUEUE: [(&str, &str); 4] = [
+    ("transport/link/tx/queue/size/real_time", "4"),
+    ("transport/link/tx/queue/size/interactive_high", "4"),
+    ("transport/link/tx/queue/size/data_high", "4"),
+    (
+        "transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+        "1000",
+    ),
+];
+
 /// Zenoh session mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Mode {
@@ -39,7 +56,10 @@ impl Mode {
 pub struct ConnectArgs {
     /// A zenoh configuration file (JSON5). Without one: a peer on loopback, multicast scouting off, connecting
     /// to the cell router at tcp/127.0.0.1:7447 when it runs.
+    // Its own id: the field name `config` would share clap's id with `comanip run SERVICE --config FILE`, and
+    // the global flag would then take the service's TOML file as the zenoh configuration.
     #[arg(
+        id = "zenoh_config",
         long = "zenoh-config",
         env = "COMANIP_ZENOH_CONFIG",
         value_name = "FILE",
@@ -128,6 +148,9 @@ impl ConnectArgs {
                     "connect/exit_on_failure",
                     "{ router: false, peer: false, client: true }",
                 )?;
+                for (key, value) in TX_QUEUE {
+                    set(&mut c, key, value)?;
+                }
                 c
             }
         };

@@ -31,7 +31,7 @@ mod session;
 mod shutdown;
 mod subscriber;
 
-pub use config::{ConnectArgs, DEFAULT_ROUTER_ENDPOINT, Mode};
+pub use config::{ConnectArgs, DEFAULT_ROUTER_ENDPOINT, Mode, TX_QUEUE};
 pub use error::BusError;
 pub use liveliness::{AliveToken, ServiceEvent, ServiceWatcher};
 pub use publisher::{Publisher, RawPublisher};

@@ -42,7 +42,11 @@ pub enum Priority {
 pub struct Qos {
     /// Priority on the wire.
     pub priority: Priority,
-    /// Send at once instead of batching (the 1 kHz streams, where latency matters more than throughput).
+    /// Zenoh's express flag: each message goes out in a transmit batch of its own. False for the 1 kHz streams:
+    /// zenoh batches only while the link is busy, so an idle link sends them at once anyway, whereas a burst of
+    /// express messages (one tick of six sensor streams) needs one of the priority's few batches each and drops
+    /// the rest when the transmit thread is late. Measured over loopback on a loaded 2-core machine, 8 streams at
+    /// 1 kHz for 30 s: express lost 3 % of the samples (p99 latency 3.9 ms); batched lost none (p99 2.9 ms).
     pub express: bool,
     /// Drop a sample rather than block the publisher when the network is congested. True for every stream
     /// whose next sample supersedes this one, so a slow link never stalls a control loop.
@@ -166,12 +170,12 @@ fn check_cell(cell: &str) -> Result<(), BadCellName> {
 
 const SENSOR: Qos = Qos {
     priority: Priority::DataHigh,
-    express: true,
+    express: false,
     drop_when_congested: true,
 };
 const COMMAND: Qos = Qos {
     priority: Priority::RealTime,
-    express: true,
+    express: false,
     drop_when_congested: true,
 };
 const PLAN: Qos = Qos {
