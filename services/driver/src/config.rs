@@ -85,11 +85,24 @@ pub struct Fallback {
     /// Duration of the smooth-step from the last applied impedance and force reference to the safe impedance and
     /// zero force reference, s. Default 0.5; in (0, 10].
     pub ramp_time_s: f64,
+    /// Ramp the damping only up to the safe value, never down: a plan's higher damping is kept through the
+    /// fallback. Default true.
+    ///
+    /// In contact with a stiff environment (stiffness `K_e`) the admittance is well damped only while
+    /// `D >= 2 zeta sqrt(M K_e)` (eq. 20); the planner raises `D` for exactly that. If the planner then dies or
+    /// is starved, ramping to the safe damping (600 Ns/m: zeta 0.27 with 10 kg on the 126 N/mm table) makes the
+    /// contact chatter and lose touch (`tests/sim_loop.rs`), while keeping the higher damping only dissipates
+    /// more: it is passive, so it cannot destabilise any contact. The price is a stiffer feel in free space
+    /// until the planner is back.
+    pub keep_plan_damping: bool,
 }
 
 impl Default for Fallback {
     fn default() -> Self {
-        Self { ramp_time_s: 0.5 }
+        Self {
+            ramp_time_s: 0.5,
+            keep_plan_damping: true,
+        }
     }
 }
 
@@ -228,6 +241,13 @@ pub struct Timing {
     /// Publish commands from a separate thread (a one-slot mailbox), keeping zenoh's allocations off the
     /// driver thread at the cost of a wake-up per command. Default false (put on the driver thread).
     pub command_thread: bool,
+    /// Longest wall time a tick waits, after its robot state arrived, for the wrench of the same instant (stamp
+    /// at least the state's), s; 0 ticks at once with the latest wrench. The F/T path (sensor -> sensing ->
+    /// driver) is a hop longer than the state's, so without the wait a tick usually renders the previous
+    /// sample: one period (1 ms) of extra sensor-to-command latency. A wait that ends without the wrench ticks
+    /// with the latest one and is reported (`wrench_late`). Needs wrench and state stamped on the same clock,
+    /// as the sim does; set 0 for a sensor on its own clock. Default 0.0003; in [0, 0.0009].
+    pub wrench_sync_s: f64,
 }
 
 impl Default for Timing {
@@ -239,6 +259,7 @@ impl Default for Timing {
             status_rate_hz: 50.0,
             compute_budget_us: 500.0,
             command_thread: false,
+            wrench_sync_s: 0.0003,
         }
     }
 }
@@ -422,6 +443,7 @@ impl Config {
         open_closed("timing.max_dt_s", t.max_dt_s, 0.1)?;
         open_closed("timing.status_rate_hz", t.status_rate_hz, 1000.0)?;
         open_closed("timing.compute_budget_us", t.compute_budget_us, 1e5)?;
+        closed("timing.wrench_sync_s", t.wrench_sync_s, 0.0, 0.0009)?;
         Ok(())
     }
 

@@ -11,6 +11,11 @@ use crate::config::{Config, RotationMode};
 use crate::math::{Quat, V3, add, clamp_norm, norm, q_exp, q_mul, q_normalize, scale, sub};
 use crate::plan::{PlanBuffer, RejectReason};
 
+/// After a stall of the robot state the driver carries on with its commanded pose if the robot is within this
+/// distance of it (tracking lag and the servo's give under load are millimetres), m; farther, it restarts from
+/// the measured pose.
+pub const RESUME_TOLERANCE_M: f64 = 0.01;
+
 /// A measured robot state, as the driver needs it (robot base frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateInput {
@@ -168,6 +173,8 @@ pub struct Driver {
     safe_mass: [f64; 6],
     safe_damping: [f64; 6],
     initialised: bool,
+    /// A stale robot state stopped the driver; the next valid state restarts it.
+    resuming: bool,
     last_now_ns: u64,
     position: V3,
     orientation: Quat,
@@ -240,6 +247,7 @@ impl Driver {
             safe_mass,
             safe_damping,
             initialised: false,
+            resuming: false,
             last_now_ns: 0,
             position: [0.0; 3],
             orientation: [0.0, 0.0, 0.0, 1.0],
@@ -283,6 +291,11 @@ impl Driver {
         self.snapshot
     }
 
+    /// Mode of the last tick.
+    pub fn mode(&self) -> DriverMode {
+        self.snapshot.mode
+    }
+
     /// Counts a rejected plan (for rejections found outside the core, such as decoding).
     pub fn count_reject(&mut self, reason: RejectReason, count: u64) {
         self.snapshot.reject_counts[reason.index()] += count;
@@ -319,15 +332,15 @@ impl Driver {
     }
 
     /// Called by the node's watchdog when no robot state arrived for `timing.state_timeout_s` (wall clock):
-    /// the driver stops commanding, and on the next state re-initialises from the measured pose at rest.
+    /// the driver stops commanding. The next state restarts it from the measured pose; the velocity it resumes
+    /// with depends on how far the robot clock moved meanwhile (see [`Driver::tick`]).
     pub fn state_stale(&mut self) {
         if self.snapshot.mode != DriverMode::Stopped {
             self.snapshot.state_stale += 1;
         }
         self.snapshot.mode = DriverMode::Stopped;
         self.snapshot.faults |= fault::STATE_STALE;
-        self.initialised = false;
-        self.velocity = [0.0; 6];
+        self.resuming = true;
     }
 
     /// The mass, damping and force reference to move towards now, and the mode they belong to.
@@ -355,11 +368,54 @@ impl Driver {
         let mut damping = [0.0; 6];
         let mut force = [0.0; 6];
         for i in 0..6 {
+            let safe_damping = if self.config.fallback.keep_plan_damping {
+                self.safe_damping[i].max(ramp.damping[i])
+            } else {
+                self.safe_damping[i]
+            };
             mass[i] = ramp.mass[i] + s * (self.safe_mass[i] - ramp.mass[i]);
-            damping[i] = ramp.damping[i] + s * (self.safe_damping[i] - ramp.damping[i]);
+            damping[i] = ramp.damping[i] + s * (safe_damping - ramp.damping[i]);
             force[i] = (1.0 - s) * ramp.force_reference[i];
         }
         (mass, damping, force, DriverMode::Fallback)
+    }
+
+    /// (Re)starts the admittance from the measured state: on the first state, and on the first one after the
+    /// robot state went stale.
+    ///
+    /// If the robot clock moved at most `timing.max_dt_s` and the robot is within [`RESUME_TOLERANCE_M`] of the
+    /// commanded position, nothing restarts: the command carries on. Otherwise the pose is the measured one, so
+    /// the command never points away from where the robot is. The velocity: after a stall of the driver's inputs that the robot clock did not see (at most
+    /// `timing.max_dt_s` of robot time passed: a lockstep sim waiting, or states queued in transport), the robot
+    /// has kept tracking the last command, so the last commanded velocity is kept and the command stays
+    /// continuous (no step beyond the acceleration limit). After a longer gap, or on the first state, the
+    /// measured velocity within the speed limits: the robot's own motion, whatever it did without commands.
+    fn restart(&mut self, state: &StateInput) {
+        let now = state.stamp_ns;
+        let short_gap = self.initialised
+            && now >= self.last_now_ns
+            && (now - self.last_now_ns) as f64 * 1e-9 <= self.config.timing.max_dt_s;
+        if short_gap && norm(sub(state.position, self.position)) <= RESUME_TOLERANCE_M {
+            // The robot is where it was told to be: carry on with the commanded pose and velocity, so a hold
+            // keeps holding its pose exactly and a motion continues without a step.
+            self.resuming = false;
+            return;
+        }
+        self.position = state.position;
+        self.orientation = q_normalize(state.orientation);
+        if !short_gap {
+            let l = &self.config.limits;
+            let (v, _) = clamp_norm(state.linear_velocity, l.max_velocity_m_s);
+            let (w, _) = if self.config.rotation == RotationMode::Stiff {
+                ([0.0; 3], false)
+            } else {
+                clamp_norm(state.angular_velocity, l.max_angular_velocity_rad_s)
+            };
+            self.velocity = [v[0], v[1], v[2], w[0], w[1], w[2]];
+            self.last_now_ns = now;
+        }
+        self.initialised = true;
+        self.resuming = false;
     }
 
     fn inside_box(&self, p: V3) -> bool {
@@ -385,12 +441,8 @@ impl Driver {
                 return None;
             }
         }
-        if !self.initialised && faults & fault::STATE_INVALID == 0 {
-            self.position = state.position;
-            self.orientation = q_normalize(state.orientation);
-            self.velocity = [0.0; 6];
-            self.last_now_ns = now;
-            self.initialised = true;
+        if (!self.initialised || self.resuming) && faults & fault::STATE_INVALID == 0 {
+            self.restart(state);
         }
         let dt = if now > self.last_now_ns {
             ((now - self.last_now_ns) as f64 * 1e-9).min(self.config.timing.max_dt_s)
@@ -398,6 +450,11 @@ impl Driver {
             0.0
         };
         self.last_now_ns = self.last_now_ns.max(now);
+
+        // The acceleration limits bound the change of the *commanded* velocity: take it before a mass change
+        // rescales the admittance's velocity below, so that rescaling counts against the same `a dt` budget.
+        let v_prev: V3 = [self.velocity[0], self.velocity[1], self.velocity[2]];
+        let w_prev: V3 = [self.velocity[3], self.velocity[4], self.velocity[5]];
 
         // Gains: towards the plan's step, or along the fallback ramp; rate-limited either way (d).
         let (target_m, target_d, target_f, mut mode) = self.targets(now, &mut faults);
@@ -464,8 +521,6 @@ impl Driver {
         }
         let holding = usable.is_none() || faults & fault::STATE_INVALID != 0;
 
-        let v_prev: V3 = [self.velocity[0], self.velocity[1], self.velocity[2]];
-        let w_prev: V3 = [self.velocity[3], self.velocity[4], self.velocity[5]];
         let (mut v, mut w) = match usable {
             Some(f) if !holding => {
                 let mut out = [0.0; 6];

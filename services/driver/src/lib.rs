@@ -54,8 +54,8 @@ pub use config::{
     Timing, Workspace,
 };
 pub use driver::{
-    Command, Driver, DriverSnapshot, FAULT_NAMES, LIMIT_NAMES, Limit, StateInput, WrenchInput,
-    command_is_safe, fault,
+    Command, Driver, DriverSnapshot, FAULT_NAMES, LIMIT_NAMES, Limit, RESUME_TOLERANCE_M, StateInput,
+    WrenchInput, command_is_safe, fault,
 };
 pub use node::{Error, run};
 pub use plan::{PlanBuffer, PlanStep, RejectReason};

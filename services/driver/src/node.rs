@@ -3,8 +3,11 @@
 //! Threads and hand-offs (the tick never waits on a lock held by I/O, and allocates nothing):
 //! - zenoh's thread, `robot/state`: copies the state into a one-slot mailbox and wakes the driver thread (the
 //!   lock guards a 100-byte copy).
-//! - zenoh's thread, `sensing/wrench`: copies the wrench into a slot; the driver thread reads it with
-//!   `try_lock`, keeping its previous copy when the slot is busy.
+//! - zenoh's thread, `sensing/wrench`: copies the wrench into a slot and wakes the driver thread. With
+//!   `timing.wrench_sync_s > 0` a tick waits at most that long (wall clock) for the wrench stamped with its state's
+//!   instant, so the command answers the sensor sample of the same instant rather than the one before (the F/T
+//!   path is a hop longer than the state's); with 0 it reads the slot with `try_lock`, keeping its previous copy
+//!   when the slot is busy.
 //! - zenoh's thread, `planner/plan`: checks and converts the plan into a preallocated [`PlanBuffer`], then swaps
 //!   it into a mailbox (a pointer swap under the lock); the driver thread `try_lock`s the mailbox and swaps the
 //!   buffer into the core ([`Driver::offer_plan`]). Buffers circulate; none is allocated after start-up.
@@ -12,9 +15,12 @@
 //!   ticks, publishes `robot/command` (validated, encoded into the publisher's reused buffer, drop-when-congested
 //!   QoS, so `put` never blocks; zenoh's `put` itself makes about 3 small allocations per call, measured in
 //!   `tests/put_alloc.rs`, so `timing.command_thread = true` hands the command to a publisher thread through a
-//!   one-slot mailbox instead, at the price of a thread wake-up per command), and every `1/status_rate_hz` copies its snapshot and timing into the status
-//!   slot.
-//! - the status thread: builds `DriverStatus` (strings, vectors: allocation is fine here) and publishes it.
+//!   one-slot mailbox instead, at the price of a thread wake-up per command), and every `1/status_rate_hz`, and
+//!   at once on a change of mode, copies its snapshot and timing into the status mailbox (`try_lock`; a busy
+//!   mailbox is tried again on the next tick) and wakes the status thread. So a mode change (MPC -> fallback)
+//!   is on `driver/status` with the stamp of the tick it happened in, not up to a status period later.
+//! - the status thread: waits for a report, builds `DriverStatus` (strings, vectors: allocation is fine here)
+//!   and publishes it.
 
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -47,16 +53,65 @@ pub enum Error {
     Thread(&'static str),
 }
 
-struct StateMailbox {
-    slot: Mutex<Option<StateInput>>,
+/// A one-slot hand-off between two threads: the newest value wins, and each side holds the lock only to copy
+/// it. Used for the robot state and the wrench (zenoh's threads -> the driver thread), the command (driver
+/// thread -> publisher thread, `timing.command_thread = true`) and the status report (driver thread -> status
+/// thread).
+struct Mailbox<T> {
+    slot: Mutex<Option<T>>,
     ready: Condvar,
 }
 
-/// One-slot hand-off of commands to the publisher thread (`timing.command_thread = true`): the newest
-/// command wins, and both sides hold the lock only to copy a `Command`.
-struct CommandMailbox {
-    slot: Mutex<Option<Command>>,
-    ready: Condvar,
+impl<T: Copy> Mailbox<T> {
+    fn new() -> Self {
+        Self {
+            slot: Mutex::new(None),
+            ready: Condvar::new(),
+        }
+    }
+
+    /// Replaces the value and wakes the waiting thread.
+    fn post(&self, value: T) {
+        *lock(&self.slot) = Some(value);
+        self.ready.notify_one();
+    }
+
+    /// As [`Self::post`], unless the other side holds the lock: then nothing, and false (the real-time side
+    /// tries again on its next tick rather than wait).
+    fn try_post(&self, value: T) -> bool {
+        let Ok(mut slot) = self.slot.try_lock() else {
+            return false;
+        };
+        *slot = Some(value);
+        drop(slot);
+        self.ready.notify_one();
+        true
+    }
+
+    /// A copy of the value (`None` inside when there is none yet), unless the other side holds the lock.
+    fn try_copy(&self) -> Option<Option<T>> {
+        self.slot.try_lock().ok().map(|slot| *slot)
+    }
+
+    /// Takes the value, waiting at most `timeout` for one.
+    fn take_within(&self, timeout: Duration) -> Option<T> {
+        let guard = lock(&self.slot);
+        let (mut guard, _) = self
+            .ready
+            .wait_timeout_while(guard, timeout, |v| v.is_none())
+            .unwrap_or_else(PoisonError::into_inner);
+        guard.take()
+    }
+
+    /// A copy of the value once `ready` accepts it, waiting at most `timeout`; true when the wait ran out.
+    fn copy_when(&self, timeout: Duration, ready: impl Fn(&T) -> bool) -> (Option<T>, bool) {
+        let guard = lock(&self.slot);
+        let (guard, waited) = self
+            .ready
+            .wait_timeout_while(guard, timeout, |v| !v.as_ref().is_some_and(&ready))
+            .unwrap_or_else(PoisonError::into_inner);
+        (*guard, waited.timed_out())
+    }
 }
 
 /// Where the driver thread sends its commands.
@@ -64,7 +119,7 @@ enum CommandSink<'a> {
     /// `Publisher::put` on the driver thread (about 3 small allocations per call inside zenoh, measured).
     Direct(&'a mut comanip_bus::Publisher<RobotCommand>, RobotCommand),
     /// Copy into the mailbox; the publisher thread puts.
-    Thread(&'a CommandMailbox),
+    Thread(&'a Mailbox<Command>),
 }
 
 impl CommandSink<'_> {
@@ -77,8 +132,7 @@ impl CommandSink<'_> {
                 let _ = publisher.put(message);
             }
             Self::Thread(mailbox) => {
-                *lock(&mailbox.slot) = Some(*command);
-                mailbox.ready.notify_one();
+                mailbox.post(*command);
             }
         }
     }
@@ -97,9 +151,12 @@ struct PlanMailbox {
     rejects: [u64; RejectReason::COUNT],
 }
 
+#[derive(Clone, Copy)]
 struct StatusReport {
     snapshot: DriverSnapshot,
     timing: LoopTiming,
+    /// Ticks in the window whose wrench-sync wait ended without the wrench of their instant.
+    wrench_late: u64,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -131,12 +188,15 @@ fn fill(msg: &mut RobotCommand, command: &Command) {
     msg.sequence += 1;
 }
 
-/// The `DriverStatus` message for a snapshot (allocates: status thread only).
+/// The `DriverStatus` message for a snapshot (allocates: status thread only). `wrench_late_in_window`: some
+/// tick of the window waited `timing.wrench_sync_s` in vain for the wrench of its instant (fault
+/// `wrench_late`).
 pub fn status_message(
     snapshot: &DriverSnapshot,
     timing: LoopTiming,
     plan_decode_rejects: u64,
     wrench_decode_rejects_in_window: bool,
+    wrench_late_in_window: bool,
 ) -> DriverStatus {
     let mut faults: Vec<String> = FAULT_NAMES
         .iter()
@@ -146,6 +206,9 @@ pub fn status_message(
         .collect();
     if wrench_decode_rejects_in_window {
         faults.push("wrench_decode_rejected".to_owned());
+    }
+    if wrench_late_in_window {
+        faults.push("wrench_late".to_owned());
     }
     let mut reject_counts = snapshot.reject_counts;
     reject_counts[RejectReason::Decode.index()] += plan_decode_rejects;
@@ -175,29 +238,25 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
     config.validate()?;
     let _alive = bus.declare_alive("driver")?;
 
-    let states = Arc::new(StateMailbox {
-        slot: Mutex::new(None),
-        ready: Condvar::new(),
-    });
-    let wrench_slot: Arc<Mutex<Option<WrenchInput>>> = Arc::new(Mutex::new(None));
+    let states = Arc::new(Mailbox::<StateInput>::new());
+    let wrenches = Arc::new(Mailbox::<WrenchInput>::new());
     let plans = Arc::new(Mutex::new(PlanMailbox {
         fresh: false,
         buffer: PlanBuffer::boxed(),
         rejects: [0; RejectReason::COUNT],
     }));
-    let status_slot: Arc<Mutex<Option<StatusReport>>> = Arc::new(Mutex::new(None));
+    let status = Mailbox::<StatusReport>::new();
 
     let s = Arc::clone(&states);
     let _state_sub = bus.subscribe(&streams::ROBOT_STATE, move |received| {
-        *lock(&s.slot) = Some(state_input(&received.message));
-        s.ready.notify_one();
+        s.post(state_input(&received.message));
     })?;
 
-    let w = Arc::clone(&wrench_slot);
+    let w = Arc::clone(&wrenches);
     let wrench_stats = Arc::new(SubscriberStats::default());
     let _wrench_sub =
         bus.subscribe_with_stats(&streams::SENSING_WRENCH, Arc::clone(&wrench_stats), move |r| {
-            *lock(&w) = Some(WrenchInput {
+            w.post(WrenchInput {
                 stamp_ns: r.message.header.stamp.as_nanos(),
                 wrench: r.message.wrench.to_array(),
             });
@@ -223,25 +282,23 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
     let mut publisher = bus.publisher(&streams::ROBOT_COMMAND)?;
     let mut status_publisher = bus.publisher(&streams::DRIVER_STATUS)?;
 
-    let mailbox = CommandMailbox {
-        slot: Mutex::new(None),
-        ready: Condvar::new(),
-    };
+    let mailbox = Mailbox::<Command>::new();
     std::thread::scope(|scope| -> Result<(), Error> {
         let status_thread = std::thread::Builder::new()
             .name("driver-status".into())
             .spawn_scoped(scope, || {
-                let period = Duration::from_secs_f64(1.0 / config.timing.status_rate_hz);
                 let mut last_wrench_rejects = 0;
-                while !shutdown.wait_timeout(period) {
-                    let report = lock(&status_slot).take();
-                    let Some(report) = report else { continue };
+                while !shutdown.is_triggered() {
+                    let Some(report) = status.take_within(Duration::from_millis(50)) else {
+                        continue;
+                    };
                     let wrench_rejects = wrench_stats.snapshot().rejected;
                     let msg = status_message(
                         &report.snapshot,
                         report.timing,
                         plan_stats.snapshot().rejected,
                         wrench_rejects > last_wrench_rejects,
+                        report.wrench_late > 0,
                     );
                     last_wrench_rejects = wrench_rejects;
                     // A failed status put is not worth stopping the driver for; the next one may pass.
@@ -260,15 +317,7 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
                     .spawn_scoped(scope, move || {
                         let mut message = command_message();
                         while !shutdown.is_triggered() {
-                            let command = {
-                                let guard = lock(&mailbox.slot);
-                                let (mut guard, _) = mailbox
-                                    .ready
-                                    .wait_timeout_while(guard, Duration::from_millis(10), |c| c.is_none())
-                                    .unwrap_or_else(PoisonError::into_inner);
-                                guard.take()
-                            };
-                            if let Some(command) = command {
+                            if let Some(command) = mailbox.take_within(Duration::from_millis(10)) {
                                 fill(&mut message, &command);
                                 let _ = publisher.put(&message);
                             }
@@ -280,15 +329,7 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
         } else {
             CommandSink::Direct(&mut publisher, command_message())
         };
-        let result = control_loop(
-            config,
-            shutdown,
-            &states,
-            &wrench_slot,
-            &plans,
-            &status_slot,
-            sink,
-        );
+        let result = control_loop(config, shutdown, &states, &wrenches, &plans, &status, sink);
         // The loop ends only once `shutdown` is set, which also ends the other threads.
         let _ = status_thread.join();
         if let Some(t) = publisher_thread {
@@ -302,10 +343,10 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
 fn control_loop(
     config: &Config,
     shutdown: &Shutdown,
-    states: &StateMailbox,
-    wrench_slot: &Mutex<Option<WrenchInput>>,
+    states: &Mailbox<StateInput>,
+    wrenches: &Mailbox<WrenchInput>,
     plans: &Mutex<PlanMailbox>,
-    status_slot: &Mutex<Option<StatusReport>>,
+    status: &Mailbox<StatusReport>,
     mut sink: CommandSink<'_>,
 ) -> Result<(), Error> {
     let mut driver = Driver::new(config);
@@ -314,30 +355,28 @@ fn control_loop(
     let state_timeout = Duration::from_secs_f64(config.timing.state_timeout_s);
     let status_period = Duration::from_secs_f64(1.0 / config.timing.status_rate_hz);
     let budget_ns = (config.timing.compute_budget_us * 1e3) as u64;
+    let wrench_sync = Duration::from_secs_f64(config.timing.wrench_sync_s);
+    let mut wrench_late = 0u64;
     let mut seen_state = false;
     let mut last_start: Option<Instant> = None;
     let mut last_status = Instant::now();
+    let mut reported_mode = driver.mode();
 
     while !shutdown.is_triggered() {
-        let state = {
-            let guard = lock(&states.slot);
-            let (mut guard, _) = states
-                .ready
-                .wait_timeout_while(guard, state_timeout, |s| s.is_none())
-                .unwrap_or_else(PoisonError::into_inner);
-            guard.take()
-        };
-        let Some(state) = state else {
-            if seen_state && driver.snapshot().mode != DriverMode::Stopped {
+        let Some(state) = states.take_within(state_timeout) else {
+            if seen_state && driver.mode() != DriverMode::Stopped {
                 driver.state_stale();
                 last_start = None;
             }
-            if last_status.elapsed() >= status_period {
+            if last_status.elapsed() >= status_period || driver.mode() != reported_mode {
                 last_status = Instant::now();
-                *lock(status_slot) = Some(StatusReport {
+                reported_mode = driver.mode();
+                status.post(StatusReport {
                     snapshot: driver.snapshot(),
                     timing: stats.report(),
+                    wrench_late,
                 });
+                wrench_late = 0;
             }
             continue;
         };
@@ -349,6 +388,20 @@ fn control_loop(
                 .record(start.duration_since(previous).as_nanos() as u64);
         }
         last_start = Some(start);
+
+        // The wrench of this state's instant: wait for it (bounded), or take the latest at once.
+        if wrench_sync.is_zero() {
+            if let Some(latest) = wrenches.try_copy() {
+                wrench = latest;
+            }
+        } else {
+            let (latest, timed_out) = wrenches.copy_when(wrench_sync, |w| w.stamp_ns >= state.stamp_ns);
+            wrench = latest;
+            if timed_out {
+                wrench_late += 1;
+            }
+        }
+        let compute_start = Instant::now();
 
         if let Ok(mut mail) = plans.try_lock() {
             if mail.fresh {
@@ -363,28 +416,29 @@ fn control_loop(
                 }
             }
         }
-        if let Ok(slot) = wrench_slot.try_lock() {
-            wrench = *slot;
-        }
         let command = driver.tick(&state, wrench.as_ref());
         if let Some(command) = command {
             sink.send(&command);
         }
-        let compute = start.elapsed().as_nanos() as u64;
+        let compute = compute_start.elapsed().as_nanos() as u64;
         stats.compute.record(compute);
         if compute > budget_ns {
             stats.overruns += 1;
         }
 
-        if last_status.elapsed() >= status_period {
+        // A change of mode is reported at once, the rest every status period.
+        let mode = driver.mode();
+        if (mode != reported_mode || last_status.elapsed() >= status_period)
+            && status.try_post(StatusReport {
+                snapshot: driver.snapshot(),
+                timing: stats.report(),
+                wrench_late,
+            })
+        {
             last_status = Instant::now();
-            if let Ok(mut slot) = status_slot.try_lock() {
-                *slot = Some(StatusReport {
-                    snapshot: driver.snapshot(),
-                    timing: stats.report(),
-                });
-                stats.reset_window();
-            }
+            reported_mode = mode;
+            stats.reset_window();
+            wrench_late = 0;
         }
     }
     Ok(())

@@ -1,47 +1,11 @@
 //! A counting allocator proves that `Driver::tick`, `PlanBuffer::load` and `Driver::offer_plan` allocate nothing.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use comanip_driver::{Config, Driver, PlanBuffer, StateInput, WrenchInput};
 use comanip_protocol::msgs::{ImpedancePlan, ImpedanceStep};
 use comanip_protocol::ros::{Time, Wrench};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    // Only the measuring thread counts: the test harness's own threads allocate whenever they like.
-    static MEASURING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count() {
-    if MEASURING.with(|m| m.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-#[allow(unsafe_code)]
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: comanip_alloc_counter::Counting = comanip_alloc_counter::Counting;
 
 #[test]
 fn tick_load_and_offer_allocate_nothing() {
@@ -64,8 +28,7 @@ fn tick_load_and_offer_allocate_nothing() {
     };
     let mut position = [0.7, 0.0, 0.5];
     // Warm up (first tick initialises), then count over ticks covering MPC, fallback and hold.
-    MEASURING.with(|m| m.set(true));
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = comanip_alloc_counter::this_thread();
     let mut t = 1_000_000_000u64;
     for k in 0..5000u64 {
         t += 1_000_000;
@@ -95,8 +58,7 @@ fn tick_load_and_offer_allocate_nothing() {
         position = command.position;
         std::hint::black_box(driver.snapshot());
     }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
-    MEASURING.with(|m| m.set(false));
+    let after = comanip_alloc_counter::this_thread();
     assert_eq!(after - before, 0, "allocations in 5000 ticks");
     assert!(driver.snapshot().plans_accepted >= 25);
 }

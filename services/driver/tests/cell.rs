@@ -328,6 +328,40 @@ fn a_plan_that_stops_coming_falls_back_within_50_ms() {
 }
 
 #[test]
+fn a_change_of_mode_is_reported_at_once_not_at_the_status_rate() {
+    let mut config = fast_status();
+    // Two statuses a second: without a report on the change the fallback could show up to 500 ms late.
+    config.timing.status_rate_hz = 2.0;
+    let mut cell = Cell::start("contact-soft", config);
+    cell.run_for(0.3);
+    cell.publish_plan(1, 0.1);
+    let expiry = cell.now_ns() + 100_000_000;
+    // The sim waits (its clock stands still) while the plan travels to the driver: on a loaded machine it
+    // could otherwise arrive after its 100 ms of validity and never be rendered.
+    std::thread::sleep(Duration::from_millis(100));
+    cell.run_for(0.3);
+    cell.drain_statuses(Duration::from_millis(50));
+    let log = cell.stop();
+    let first_mpc = log
+        .iter()
+        .find(|s| s.mode == DriverMode::Mpc)
+        .expect("the plan was rendered and reported");
+    let fallback = log
+        .iter()
+        .find(|s| s.header.stamp.as_nanos() > expiry && s.mode == DriverMode::Fallback)
+        .expect("fallback after expiry");
+    let delay_ms = (fallback.header.stamp.as_nanos() - expiry) as f64 / 1e6;
+    assert!(delay_ms <= 2.0, "fallback reported {delay_ms} ms after expiry");
+    assert!(fallback.faults.iter().any(|f| f == "plan_expired"));
+    // Only the changes and the periodic reports: no status per tick.
+    assert!(log.len() < 10, "{} statuses in 0.6 s at 2 Hz", log.len());
+    eprintln!(
+        "at 2 Hz status: MPC reported at {:.3} s, fallback {delay_ms:.1} ms after expiry",
+        first_mpc.header.stamp.as_nanos() as f64 * 1e-9
+    );
+}
+
+#[test]
 fn nan_wrench_makes_the_driver_hold_and_report_it() {
     let mut cell = Cell::start("contact-soft", fast_status());
     cell.run_for(1.0);
@@ -424,5 +458,12 @@ fn silent_robot_state_stops_the_driver_and_it_resumes() {
     cell.drain_statuses(Duration::from_millis(20));
     let log = cell.stop();
     assert!(missed < 10, "{missed} commands missed after resuming");
-    assert_ne!(log.last().expect("statuses").mode, DriverMode::Stopped);
+    // Running again after the silence (the driver stops once more when the harness stops stepping, and may
+    // report that before the end: look at the resumed stretch, not the last status).
+    let resumed = log
+        .iter()
+        .filter(|s| s.header.stamp.as_nanos() > stopped.header.stamp.as_nanos())
+        .filter(|s| s.mode != DriverMode::Stopped)
+        .count();
+    assert!(resumed > 10, "{resumed} statuses not stopped after resuming");
 }

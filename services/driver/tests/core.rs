@@ -213,7 +213,13 @@ fn check_continuity(config: &Config, commands: &[Command], masses: &[[f64; 6]], 
 
 #[test]
 fn expired_plan_ramps_to_the_safe_impedance_continuously() {
-    let config = Config::default();
+    let config = Config {
+        fallback: comanip_driver::Fallback {
+            keep_plan_damping: false,
+            ..Default::default()
+        },
+        ..Config::default()
+    };
     let mut rig = Rig::new(&config);
     let mut commands = Vec::new();
     let mut masses = Vec::new();
@@ -255,6 +261,41 @@ fn expired_plan_ramps_to_the_safe_impedance_continuously() {
     let v_end = rig.last.expect("ticked").linear_velocity[0];
     assert!((v_end - 20.0 / 600.0).abs() < 1e-3, "{v_end}");
     check_continuity(&config, &commands, &masses, &dampings);
+}
+
+/// By default the fallback keeps a plan's higher damping (a stiff contact stays well damped) and lowers a
+/// plan's damping below the safe value up to it; the mass and force reference ramp to the safe ones.
+#[test]
+fn fallback_never_lowers_the_damping_by_default() {
+    let config = Config::default();
+    for (plan_damping, expected) in [(1500.0, 1500.0), (100.0, 600.0)] {
+        let mut rig = Rig::new(&config);
+        rig.tick(fx(20.0));
+        let t0 = rig.t_ns;
+        offer(
+            &mut rig.driver,
+            &config,
+            &plan(3, t0, 0.1, 0.3, vec![step(-10.0, 30.0, plan_damping)]),
+            t0,
+        )
+        .expect("accepted");
+        let mut dampings = Vec::new();
+        for _ in 0..1500 {
+            rig.tick(fx(20.0));
+            dampings.push(rig.driver.snapshot().damping[0]);
+        }
+        let s = rig.driver.snapshot();
+        assert_eq!(s.mode, DriverMode::Fallback);
+        assert_eq!(
+            (s.mass[0], s.damping[0], s.force_reference[0]),
+            (10.0, expected, 0.0)
+        );
+        // Through the ramp (from the plan's expiry at 300 ms) the damping moves monotonically to the target.
+        let monotone = dampings[300..]
+            .windows(2)
+            .all(|w| (w[1] - w[0]) * (expected - plan_damping) >= -1e-9);
+        assert!(monotone, "damping {plan_damping} -> {expected} not monotone");
+    }
 }
 
 #[test]
@@ -535,13 +576,150 @@ fn state_stale_stops_and_resumes_from_the_measured_pose() {
     for _ in 0..100 {
         rig.tick(fx(30.0));
     }
+    let before = rig.last.expect("ticked");
     rig.driver.state_stale();
     assert_eq!(rig.driver.snapshot().mode, DriverMode::Stopped);
     assert_eq!(rig.driver.snapshot().state_stale, 1);
+    // The robot clock moved 1 ms (a lockstep sim waited for the stalled driver) and the robot is where it was
+    // told to be: the command carries on as if nothing happened.
+    let resumed = rig.tick(fx(30.0));
+    assert_eq!(rig.driver.snapshot().mode, DriverMode::Fallback);
+    let dv = (resumed.linear_velocity[0] - before.linear_velocity[0]).abs();
+    assert!(
+        dv > 0.0 && dv <= config.limits.max_acceleration_m_s2 * 1e-3,
+        "{dv}"
+    );
+    assert!(
+        (resumed.position[0] - (before.position[0] + resumed.linear_velocity[0] * 1e-3)).abs() < 1e-12,
+        "the commanded pose carries on: {:?} after {:?}",
+        resumed.position,
+        before.position
+    );
+    let before = resumed;
+    rig.driver.state_stale();
+    // Same short gap, but the robot is 10 cm away from the command: the pose is the measured one, the velocity
+    // continues within the acceleration limit.
     rig.position = [0.6, 0.1, 0.4];
     let c = rig.tick(fx(0.0));
-    assert_eq!(c.position, [0.6, 0.1, 0.4]);
-    assert_eq!(c.linear_velocity, [0.0; 3]);
+    let dt = 1e-3;
+    assert!(
+        (c.position[0] - (0.6 + c.linear_velocity[0] * dt)).abs() < 1e-12,
+        "{:?}",
+        c.position
+    );
+    assert_eq!(&c.position[1..], &[0.1, 0.4]);
+    assert!(before.linear_velocity[0] > 0.01, "{:?}", before.linear_velocity);
+    let dv = (c.linear_velocity[0] - before.linear_velocity[0]).abs();
+    assert!(
+        dv <= config.limits.max_acceleration_m_s2 * dt * (1.0 + 1e-9),
+        "{dv}"
+    );
+    // After a gap the robot clock saw (more than timing.max_dt_s): the measured velocity, within the limits.
+    rig.driver.state_stale();
+    rig.t_ns += 500 * MS;
+    let mut s = state(rig.t_ns + MS, [0.5, 0.0, 0.45]);
+    s.linear_velocity = [0.0, 0.0, -0.4];
+    let c = rig
+        .driver
+        .tick(&s, Some(&wrench(rig.t_ns + MS, fx(0.0))))
+        .expect("valid state");
+    assert_eq!(rig.driver.snapshot().mode, DriverMode::Fallback);
+    assert_eq!(c.position[..2], [0.5, 0.0]);
+    assert!(
+        (c.linear_velocity[2] + config.limits.max_velocity_m_s).abs() < 1e-9,
+        "the measured 0.4 m/s clamped to the speed limit: {:?}",
+        c.linear_velocity
+    );
+}
+
+/// The largest change of the commanded linear velocity between consecutive commands, over `a dt`: at most 1.
+fn worst_acceleration_ratio(config: &Config, commands: &[Command]) -> (f64, usize) {
+    let mut worst = (0.0, 0);
+    for (k, w) in commands.windows(2).enumerate() {
+        let dt = (w[1].stamp_ns - w[0].stamp_ns) as f64 * 1e-9;
+        let dv: f64 = (0..3)
+            .map(|i| (w[1].linear_velocity[i] - w[0].linear_velocity[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let ratio = dv / (config.limits.max_acceleration_m_s2 * dt);
+        if ratio > worst.0 {
+            worst = (ratio, k + 1);
+        }
+    }
+    worst
+}
+
+/// Every mode switch while moving fast with the mass changing: MPC with a light then heavy plan, the plan
+/// expiring (fallback ramps the mass up), a stale wrench (hold brakes while the mass still ramps), the wrench
+/// back, a stale robot state and its resume, a NaN wrench. The commanded velocity never changes by more than
+/// `max_acceleration * dt` in a tick, and neither mass nor damping by more than their rates.
+#[test]
+fn commanded_velocity_is_acceleration_limited_across_every_mode_switch() {
+    let config = Config::default();
+    let mut rig = Rig::new(&config);
+    let mut commands = Vec::new();
+    let mut masses = Vec::new();
+    let mut dampings = Vec::new();
+    let mut modes = Vec::new();
+    macro_rules! run {
+        ($n:expr, $f:expr) => {
+            for _ in 0..$n {
+                let c = rig.tick_with($f);
+                commands.push(c);
+                let s = rig.driver.snapshot();
+                masses.push(s.mass);
+                dampings.push(s.damping);
+                modes.push(s.mode);
+            }
+        };
+    }
+    // A light, lightly damped plan: the person's 40 N drives the tool to the speed limit.
+    let t = rig.t_ns;
+    offer(
+        &mut rig.driver,
+        &config,
+        &plan(1, t, 0.1, 0.4, vec![step(0.0, 2.0, 100.0)]),
+        t,
+    )
+    .expect("accepted");
+    run!(400, Some(fx(40.0)));
+    let v_fast = commands.last().expect("ticked").linear_velocity[0];
+    assert!(v_fast > 0.2, "moving fast: {v_fast}");
+    // The plan expires at 400 ms: fallback ramps the mass 2 -> 10 kg (the velocity is rescaled) while moving.
+    run!(300, Some(fx(40.0)));
+    // A heavy plan: the mass rises at its rate limit while the tool moves.
+    let t = rig.t_ns;
+    offer(
+        &mut rig.driver,
+        &config,
+        &plan(2, t, 0.1, 1.0, vec![step(0.0, 50.0, 200.0)]),
+        t,
+    )
+    .expect("accepted");
+    run!(100, Some(fx(40.0)));
+    // The wrench goes stale (no wrench): hold brakes while the mass keeps rising.
+    run!(60, None);
+    // The wrench is back: the admittance takes over from the braked velocity.
+    run!(200, Some(fx(40.0)));
+    // The robot state goes stale for a moment the robot clock does not see (lockstep), then resumes.
+    rig.driver.state_stale();
+    run!(100, Some(fx(40.0)));
+    // A NaN wrench: hold.
+    run!(50, Some([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0]));
+    run!(100, Some(fx(-40.0)));
+    for m in [DriverMode::Mpc, DriverMode::Fallback, DriverMode::Hold] {
+        assert!(modes.contains(&m), "{m:?} never visited");
+    }
+    let (worst, at) = worst_acceleration_ratio(&config, &commands);
+    eprintln!(
+        "mode switches: {} commands, worst velocity change {worst:.4} x max_acceleration * dt at tick {at} \
+         ({:?} -> {:?})",
+        commands.len(),
+        modes[at.saturating_sub(1)],
+        modes[at]
+    );
+    assert!(worst <= 1.0 + 1e-9, "velocity step {worst} x a dt at tick {at}");
+    check_continuity(&config, &commands, &masses, &dampings);
 }
 
 #[test]

@@ -49,7 +49,10 @@ fn model_file() -> PathBuf {
         vec![mode("left", PULL_N), mode("right", -PULL_N)],
     )
     .unwrap();
-    let dir = std::env::temp_dir().join(format!("comanip-intent-test-{}", std::process::id()));
+    // One directory per harness: the tests of this file run in parallel.
+    static HARNESSES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = HARNESSES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("comanip-intent-test-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("models.json");
     set.save(&path).unwrap();

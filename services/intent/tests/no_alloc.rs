@@ -1,10 +1,6 @@
 //! The per-sample path of the estimator (pose, GP predictions of every mode, eq. 12 update, probabilities)
-//! allocates nothing. One test in this binary: the counting allocator sees every thread.
-#![allow(unsafe_code)] // A counting global allocator needs `unsafe impl GlobalAlloc`.
+//! allocates nothing (the test thread's allocations, counted by `comanip-alloc-counter`).
 #![allow(clippy::unwrap_used)] // Test fixtures fail loudly.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use comanip_intent::{IntentEstimator, pose_vector};
 use comanip_models::{
@@ -12,21 +8,8 @@ use comanip_models::{
 };
 use comanip_protocol::ros::{Point, Pose};
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: comanip_alloc_counter::Counting = comanip_alloc_counter::Counting;
 
 fn mode(name: &str, fy: f64) -> GpForceModel {
     let mut rng = SplitMix64::new(3);
@@ -53,7 +36,7 @@ fn per_sample_work_does_not_allocate() {
     let mut e = IntentEstimator::from_model_set(&set, BeliefSettings::default(), true, 0.05).unwrap();
     let mut p = [0.0; 3];
     let mut updated = 0;
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = comanip_alloc_counter::this_thread();
     for i in 0..2000u64 {
         let s = i as f64 * 1e-3;
         let pose = Pose {
@@ -65,7 +48,7 @@ fn per_sample_work_does_not_allocate() {
         updated += usize::from(e.observe_wrench(i * 1_000_000, &f).updated());
         e.probabilities_into(&mut p);
     }
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = comanip_alloc_counter::this_thread();
     assert!(updated > 500 && updated < 2000, "{updated}");
     assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-9);
     assert_eq!(after - before, 0, "the per-sample path allocated");

@@ -47,6 +47,9 @@ pub struct Config {
     /// A plan may be applied for this many MPC steps after its stamp (`valid_for = valid_for_steps * mpc.dt`).
     /// Default 3, in 1..=100 (and `valid_for` at most 60 s).
     pub valid_for_steps: u32,
+    /// A plan's validity in seconds after its stamp, replacing `valid_for_steps * mpc.dt` when set: a validity
+    /// shorter than one MPC step makes the driver fall back sooner when plans stop. Default unset, in (0, 60].
+    pub valid_for_s: Option<f64>,
     /// Mass of the three rotational axes in every step, kg m^2. Default [0.5, 0.5, 0.5]; each in (0, 100].
     pub rotational_mass: [f64; 3],
     /// Damping of the three rotational axes in every step, N m s/rad. Default [20, 20, 20]; each in [0, 1e4].
@@ -87,6 +90,7 @@ impl Default for Config {
             model: PathBuf::from("models/default.json"),
             period_s: 0.01,
             valid_for_steps: 3,
+            valid_for_s: None,
             rotational_mass: [0.5; 3],
             rotational_damping: [20.0; 3],
             initial_mass: 10.0,
@@ -133,6 +137,12 @@ impl Config {
         Self::from_toml_str(&text)
     }
 
+    /// How long after its stamp a plan may be applied, s: `valid_for_s`, or else `valid_for_steps * mpc.dt`.
+    pub fn valid_for(&self) -> f64 {
+        self.valid_for_s
+            .unwrap_or(f64::from(self.valid_for_steps) * self.mpc.dt)
+    }
+
     /// Checks every value (and the MPC settings); the error names the first key out of range.
     pub fn validate(&self) -> Result<(), ConfigError> {
         if self.model.as_os_str().is_empty() {
@@ -161,6 +171,9 @@ impl Config {
             (1..=100).contains(&n) && valid_for <= 60.0,
             "in 1..=100, with valid_for_steps * mpc.dt <= 60 s",
         )?;
+        if let Some(v) = self.valid_for_s {
+            check("valid_for_s", v, v > 0.0 && v <= 60.0, "in (0, 60] s")?;
+        }
         for (i, &v) in self.rotational_mass.iter().enumerate() {
             check(
                 format!("rotational_mass[{i}]"),
@@ -238,6 +251,16 @@ mod tests {
         assert!(e.to_string().contains("horizon"), "{e}");
         let e = Config::from_toml_str("[mpc]\ndim = 6").unwrap_err();
         assert!(e.to_string().contains("mpc.dim"), "{e}");
+        let e = Config::from_toml_str("valid_for_s = 0.0").unwrap_err();
+        assert_eq!(e.to_string(), "planner.valid_for_s = 0: must be in (0, 60] s");
+    }
+
+    #[test]
+    fn valid_for_s_replaces_the_steps() {
+        let c = Config::from_toml_str("valid_for_steps = 2").unwrap();
+        assert!((c.valid_for() - 2.0 * c.mpc.dt).abs() < 1e-12);
+        let c = Config::from_toml_str("valid_for_steps = 2\nvalid_for_s = 0.035").unwrap();
+        assert_eq!(c.valid_for(), 0.035);
     }
 
     #[test]

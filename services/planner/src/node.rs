@@ -147,7 +147,7 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
     let s = &config.mpc;
     let modes = names.len();
     let step_dt = s.dt;
-    let valid_for = f64::from(config.valid_for_steps) * s.dt;
+    let valid_for = config.valid_for();
     let ns = |secs: f64| (secs * 1e9) as u64;
     let mut message = PlanMessage::new(&names, "control");
     let mut latency = LatencyEstimator::new(

@@ -1,32 +1,15 @@
 //! The planner service's own per-solve work (state prediction, robot clock, latency estimate, plan message after
-//! the first fill) allocates nothing; the MPC library tests its own solve. One test in this binary: the
-//! counting allocator sees every thread.
-#![allow(unsafe_code)] // A counting global allocator needs `unsafe impl GlobalAlloc`.
+//! the first fill) allocates nothing; the MPC library tests its own solve. The test thread's allocations are
+//! counted by `comanip-alloc-counter`.
 #![allow(clippy::unwrap_used)] // Test fixtures fail loudly.
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use comanip_models::Integrator;
 use comanip_mpc::{AnalyticModel, Planner, PlannerInput, PlannerModel, PlannerSettings};
 use comanip_planner::{LatencyEstimator, PlanContext, PlanMessage, RobotClock, predict_state};
 use comanip_protocol::ros::Time;
 
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: comanip_alloc_counter::Counting = comanip_alloc_counter::Counting;
 
 #[test]
 fn per_solve_service_work_does_not_allocate() {
@@ -59,7 +42,7 @@ fn per_solve_service_work_does_not_allocate() {
     msg.fill(&plan, &ctx(0));
     let mut latency = LatencyEstimator::new(0.002, 15, 0.1);
     let mut clock = RobotClock::new();
-    let before = ALLOCS.load(Ordering::SeqCst);
+    let before = comanip_alloc_counter::this_thread();
     for i in 1..500u64 {
         let mut pose = [0.5, 0.0, 0.4];
         let mut vel = [0.01, 0.0, 0.0];
@@ -79,7 +62,7 @@ fn per_solve_service_work_does_not_allocate() {
         latency.observe((now - i * 1_000_000) as f64 * 1e-9);
         msg.fill(&plan, &ctx(i));
     }
-    let after = ALLOCS.load(Ordering::SeqCst);
+    let after = comanip_alloc_counter::this_thread();
     // Validation (protocol crate) formats field names, so it runs outside the counted loop.
     comanip_protocol::Validate::validate(msg.message()).unwrap();
     assert_eq!(msg.message().plan_id, 499);

@@ -49,7 +49,10 @@ fn mode(name: &str, fy: f64) -> GpForceModel {
 
 fn model_file() -> PathBuf {
     let set = ModelSet::new("base", "m", "N", vec![mode("left", 5.0), mode("right", -5.0)]).unwrap();
-    let dir = std::env::temp_dir().join(format!("comanip-planner-test-{}", std::process::id()));
+    // One directory per harness: the tests of this file run in parallel.
+    static HARNESSES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = HARNESSES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("comanip-planner-test-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("models.json");
     set.save(&path).unwrap();

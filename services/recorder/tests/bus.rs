@@ -25,6 +25,7 @@ fn records_what_is_published_and_skips_unknown_keys() {
         .unwrap();
     stray.put(vec![0u8, 1, 0, 0]).wait().unwrap();
     let sent = publish_load(&bus, 1000.0, 1.0, true, &Shutdown::new()).unwrap();
+    assert_eq!(sent.sent, [1000; 8], "1 s at 1 kHz is 1000 ticks, stalls or not");
     std::thread::sleep(Duration::from_millis(200));
     shutdown.trigger();
     let report = recorder.join().unwrap().unwrap();

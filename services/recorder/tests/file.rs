@@ -1,4 +1,5 @@
 //! The MCAP file: ros2 profile, schemas, channels, times, rosbag2 metadata; reading a file cut short; recover.
+#![allow(clippy::unwrap_used)] // test helpers outside #[test] functions may unwrap too
 
 use comanip_protocol::streams;
 use comanip_recorder::load::{LOAD_STREAMS, load_message};
