@@ -1,40 +1,17 @@
 //! The step allocates nothing on the Rust side after construction, the sim can move to another
 //! thread, and orientation commands are followed too.
-#![allow(unsafe_code)] // the counting allocator below
 
 mod common;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
 use comanip_sim::{RobotCommand, Scenario, Sim};
 
-struct Counting;
-
-thread_local! {
-    /// Allocations made by this thread (other tests run on other threads).
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: comanip_alloc_counter::Counting = comanip_alloc_counter::Counting;
+
+/// Allocations made by this thread (other tests run on other threads).
+fn allocations() -> u64 {
+    comanip_alloc_counter::this_thread()
+}
 
 #[test]
 fn step_allocates_nothing_and_sim_is_send() {

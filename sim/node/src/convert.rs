@@ -57,15 +57,39 @@ pub fn truth(t: &sim::Truth, stamp: Time) -> SimTruth {
     }
 }
 
-/// A protocol command as the sim's command; `Hold` holds `current` (the robot's measured pose).
-pub fn command(c: &RobotCommand, current: &sim::RobotState) -> sim::RobotCommand {
-    match c.mode {
-        CommandMode::Hold => sim::RobotCommand::hold(current.position, current.orientation),
-        CommandMode::Follow => sim::RobotCommand {
-            position: c.pose.position.to_array(),
-            orientation: c.pose.orientation.to_array(),
-            linear_velocity: c.twist.linear.to_array(),
-            angular_velocity: c.twist.angular.to_array(),
-        },
+/// Turns protocol commands into the sim's, holding a pose across a run of `Hold` commands.
+///
+/// `Hold` means "stay where the robot is" *when the hold begins*: the first `Hold` latches the measured pose
+/// and every following `Hold` holds that same pose, until a `Follow` ends the hold. Re-reading the measured pose
+/// on every `Hold` instead lets a steady external force (the person still pushing) walk the robot away: each
+/// step the servo gives a little (force / servo stiffness) and the next hold target starts from there, about
+/// 2 mm/s in the peg-in-hole scenario with the person's 30 N.
+#[derive(Debug, Clone, Default)]
+pub struct CommandConverter {
+    held: Option<sim::RobotCommand>,
+}
+
+impl CommandConverter {
+    /// A converter with no hold latched.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The sim's command for `c`; `current` is the robot's measured state, latched by the first `Hold`.
+    pub fn command(&mut self, c: &RobotCommand, current: &sim::RobotState) -> sim::RobotCommand {
+        match c.mode {
+            CommandMode::Hold => *self
+                .held
+                .get_or_insert_with(|| sim::RobotCommand::hold(current.position, current.orientation)),
+            CommandMode::Follow => {
+                self.held = None;
+                sim::RobotCommand {
+                    position: c.pose.position.to_array(),
+                    orientation: c.pose.orientation.to_array(),
+                    linear_velocity: c.twist.linear.to_array(),
+                    angular_velocity: c.twist.angular.to_array(),
+                }
+            }
+        }
     }
 }

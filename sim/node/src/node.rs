@@ -185,6 +185,7 @@ pub fn run_scenario(
 
     let mut report = SimReport::default();
     let mut last = sim.initial_command();
+    let mut converter = convert::CommandConverter::new();
     let mut last_stamp = Time::default();
     let timeout = Duration::from_secs_f64(config.lockstep_timeout_ms * 1e-3);
     let start = Instant::now();
@@ -213,7 +214,7 @@ pub fn run_scenario(
             let cmd: RobotCommand = cmd.message;
             if cmd.header.stamp >= last_stamp {
                 last_stamp = cmd.header.stamp;
-                last = convert::command(&cmd, &sim.robot_state());
+                last = converter.command(&cmd, &sim.robot_state());
             }
             if cmd.header.stamp >= stamp {
                 answered = true;
