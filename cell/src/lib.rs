@@ -8,12 +8,18 @@
 //! - [`teach`] and [`fit`]: the simulated person demonstrates each goal with the driver at a fixed low impedance;
 //!   the recordings become a GP [`comanip_models::ModelSet`].
 //! - [`bundled_model`]: the model sets shipped for the bundled scenarios (made by `teach` + `fit`).
+//! - [`run_cell_bench`]: `comanip bench cell`, the running cell's sensor-to-command latency, loop period error
+//!   and MPC rate, with the services in their own processes.
 #![deny(missing_docs)]
 
+mod bench;
 mod cell;
 mod monitor;
 mod teach;
 
+pub use bench::{
+    CellBenchError, CellBenchOptions, CellBenchReport, Children, PhaseReport, run_cell_bench, spawn_burner,
+};
 pub use cell::{CellError, CellOptions, CellReport, LiveStatus, run_cell};
 pub use monitor::{BeliefSample, GoalSegment, Monitor, Summary};
 pub use teach::{

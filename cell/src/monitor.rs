@@ -83,13 +83,22 @@ pub struct Summary {
     pub driver_ticks: u64,
     /// Ticks on which a driver limit clipped the command.
     pub limit_hits: u64,
-    /// The driver's latest loop timing.
+    /// The driver's loop timing over the run: each field the median over the driver's status windows in which
+    /// it ticked on robot states (not idle, not stopped); `overruns` the run's total.
     pub loop_timing: LoopTiming,
+    /// The largest period p99 of those windows, us.
+    pub loop_period_p99_worst_us: f64,
+    /// The longest period of the run, us.
+    pub loop_period_max_us: f64,
+    /// Status windows the loop timing summarises.
+    pub loop_windows: usize,
 }
 
 #[derive(Default)]
 struct State {
     s: Summary,
+    /// Loop timing of each driver status window in which the loop ran.
+    loop_windows: Vec<LoopTiming>,
     goal: String,
     in_contact_since: Option<f64>,
     out_of_contact_since: Option<f64>,
@@ -258,7 +267,10 @@ impl Monitor {
             g.s.plans_rejected = m.plans_rejected;
             g.s.driver_ticks = m.ticks;
             g.s.limit_hits = m.limit_hits;
-            g.s.loop_timing = m.timing;
+            g.s.loop_timing.overruns = m.timing.overruns;
+            if !matches!(m.mode, DriverMode::Idle | DriverMode::Stopped) && m.timing.period_p50_us > 0.0 {
+                g.loop_windows.push(m.timing);
+            }
         })?);
         Ok(Self {
             state,
@@ -281,6 +293,22 @@ impl Monitor {
         if !times.is_empty() {
             times.sort_by(f64::total_cmp);
             s.solve_time_p50_ms = times[times.len() / 2];
+        }
+        let windows = &g.loop_windows;
+        if !windows.is_empty() {
+            let median = |field: fn(&LoopTiming) -> f64| {
+                let mut v: Vec<f64> = windows.iter().map(field).collect();
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            s.loop_timing.period_p50_us = median(|t| t.period_p50_us);
+            s.loop_timing.period_p99_us = median(|t| t.period_p99_us);
+            s.loop_timing.period_max_us = median(|t| t.period_max_us);
+            s.loop_timing.compute_p50_us = median(|t| t.compute_p50_us);
+            s.loop_timing.compute_p99_us = median(|t| t.compute_p99_us);
+            s.loop_period_p99_worst_us = windows.iter().map(|t| t.period_p99_us).fold(0.0, f64::max);
+            s.loop_period_max_us = windows.iter().map(|t| t.period_max_us).fold(0.0, f64::max);
+            s.loop_windows = windows.len();
         }
         s
     }
@@ -356,8 +384,16 @@ impl std::fmt::Display for Summary {
         )?;
         writeln!(
             f,
-            "driver loop           period p50 {:.0} us, p99 {:.0} us, max {:.0} us, {} overruns; compute p50 {:.1} us, p99 {:.1} us",
-            t.period_p50_us, t.period_p99_us, t.period_max_us, t.overruns, t.compute_p50_us, t.compute_p99_us
+            "driver loop           period p50 {:.0} us, p99 {:.0} us (medians of {} status windows; worst window p99 \
+             {:.0} us, longest {:.0} us), {} overruns; compute p50 {:.1} us, p99 {:.1} us",
+            t.period_p50_us,
+            t.period_p99_us,
+            self.loop_windows,
+            self.loop_period_p99_worst_us,
+            self.loop_period_max_us,
+            t.overruns,
+            t.compute_p50_us,
+            t.compute_p99_us
         )?;
         let faults = if self.faults.is_empty() {
             "none".to_owned()

@@ -269,9 +269,10 @@ fn to_demo(samples: &[PoseForce]) -> Result<Demonstration, CellError> {
     Ok(d)
 }
 
-fn settings(points: usize, hinge_axis: Option<usize>) -> FitSettings {
+fn settings(points: usize, hinge_axis: Option<usize>, length_scale_min: f64) -> FitSettings {
     let mut s = FitSettings::new(3, 3);
     s.points = points;
+    s.priors.length_scale_min = length_scale_min;
     if let Some(axis) = hinge_axis {
         s.means[axis] = MeanSpec::Hinge {
             input: axis,
@@ -289,11 +290,13 @@ fn describe(mean: &MeanFunction) -> String {
 }
 
 /// Fits one GP mode per goal from the `<goal>-<k>.mcap` recordings in `dir` (eqs. 1-3): `points` training
-/// points per mode, a hinge mean on pose axis `hinge_axis` (2 = z, the contact axis) and zero means elsewhere.
+/// points per mode, a hinge mean on pose axis `hinge_axis` (2 = z, the contact axis) and zero means elsewhere,
+/// length scales at least `length_scale_min` m (0: no floor, see [`comanip_models::Priors::length_scale_min`]).
 pub fn fit(
     dir: &Path,
     points: usize,
     hinge_axis: Option<usize>,
+    length_scale_min: f64,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(ModelSet, FitReport), CellError> {
     let mut by_goal: BTreeMap<String, Vec<PathBuf>> = BTreeMap::new();
@@ -318,7 +321,8 @@ pub fn fit(
             format!("{}: no <goal>-<k>.mcap demonstrations", dir.display()),
         ));
     }
-    let settings = settings(points, hinge_axis);
+    let settings = settings(points, hinge_axis, length_scale_min);
+    settings.validate().map_err(|e| err("fit", e))?;
     let mut models = Vec::new();
     let mut report = FitReport::default();
     let total = by_goal.len();

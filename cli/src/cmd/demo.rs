@@ -67,6 +67,10 @@ pub struct FitArgs {
     /// Pose axis with a hinge mean (the contact axis): x, y, z or none.
     #[arg(long, default_value = "z")]
     hinge: String,
+    /// Floor on every GP length scale, m (0: none). Demonstrations along one path otherwise fit length
+    /// scales of a few millimetres, and the models disagree with a run a few millimetres off that path.
+    #[arg(long, default_value_t = 0.0)]
+    length_scale_min: f64,
     /// Print the fit report as JSON.
     #[arg(long)]
     json: bool,
@@ -231,7 +235,13 @@ pub fn fit_cmd(args: &FitArgs) -> Result<()> {
         "none" => None,
         other => bail!("--hinge `{other}`: expected x, y, z or none"),
     };
-    let (set, report) = fit(&args.dir, args.points, hinge, &mut |line| eprintln!("{line}"))?;
+    let (set, report) = fit(
+        &args.dir,
+        args.points,
+        hinge,
+        args.length_scale_min,
+        &mut |line| eprintln!("{line}"),
+    )?;
     set.save(&args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
     if args.json {

@@ -38,6 +38,7 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
         publisher.put(&payload)?;
         // Give zenoh a moment to flush before the session closes.
         std::thread::sleep(Duration::from_millis(100));
+        eprintln!("comanip pub: 1 message put on {}", info.name);
         return Ok(());
     }
     if !(args.rate.is_finite() && args.rate <= 10_000.0) {
@@ -50,9 +51,16 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
         publisher.put(&payload)?;
         sent += 1;
         next += period;
-        if let Some(wait) = next.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
+        match next.checked_duration_since(Instant::now()) {
+            Some(wait) => std::thread::sleep(wait),
+            // Late (the machine stalled): go on from now at the rate instead of bursting the missed messages,
+            // which a stream that drops under congestion would lose.
+            None => next = Instant::now(),
         }
     }
+    // Give zenoh a moment to flush before the session closes.
+    std::thread::sleep(Duration::from_millis(100));
+    // The count a test compares with what subscribers received (e.g. a refused publisher's).
+    eprintln!("comanip pub: {sent} messages put on {}", info.name);
     Ok(())
 }

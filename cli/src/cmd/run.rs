@@ -1,12 +1,15 @@
-//! `comanip run SERVICE [--config FILE]` and `comanip sim`: one service in this process, until SIGINT/SIGTERM.
+//! `comanip run SERVICE... [--config FILE]` and `comanip sim`: services in this process, until SIGINT/SIGTERM.
+//!
+//! Several services named together share one zenoh session, each on its own thread: their streams to each
+//! other are delivered inside the process (no network hop), as for sensing and driver on the cell's PC.
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use comanip_bus::{Bus, ConnectArgs, Shutdown};
 
 /// The services `comanip run` starts.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Service {
     /// The simulated robot, environment and person.
     Sim,
@@ -26,13 +29,63 @@ pub enum Service {
     Dashboard,
 }
 
+impl Service {
+    fn name(self) -> &'static str {
+        match self {
+            Self::Sim => "sim",
+            Self::Sensing => "sensing",
+            Self::Intent => "intent",
+            Self::Ergonomics => "ergonomics",
+            Self::Planner => "planner",
+            Self::Driver => "driver",
+            Self::Recorder => "recorder",
+            Self::Dashboard => "dashboard",
+        }
+    }
+}
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Which service.
-    service: Service,
-    /// The service's TOML config; without one, its documented defaults.
-    #[arg(long)]
-    config: Option<PathBuf>,
+    /// Which services: one, or several to share this process and its zenoh session (for example
+    /// `sensing driver`, so the compensated wrench reaches the driver without a network hop).
+    #[arg(required = true, num_args = 1..)]
+    services: Vec<Service>,
+    /// The TOML config: `FILE` for a single service, `SERVICE=FILE` (repeatable) for several. A service without
+    /// one runs on its documented defaults.
+    // Its own id: the global `--zenoh-config` flag's field is also named `config`, and clap would otherwise
+    // hand this file to zenoh.
+    #[arg(long, id = "service_config", value_name = "[SERVICE=]FILE")]
+    config: Vec<String>,
+}
+
+impl Args {
+    /// Each named service with its config file, checked: no service twice, every config names one of them.
+    fn plan(&self) -> Result<Vec<(Service, Option<PathBuf>)>> {
+        let mut plan: Vec<(Service, Option<PathBuf>)> = Vec::new();
+        for &service in &self.services {
+            if plan.iter().any(|(s, _)| *s == service) {
+                bail!("service `{}` named twice", service.name());
+            }
+            plan.push((service, None));
+        }
+        for config in &self.config {
+            let (service, path) = match config.split_once('=') {
+                Some((name, path)) => {
+                    let Some(entry) = plan.iter_mut().find(|(s, _)| s.name() == name) else {
+                        bail!("--config {config}: `{name}` is not one of the services named");
+                    };
+                    (entry, path)
+                }
+                None if plan.len() == 1 => (&mut plan[0], config.as_str()),
+                None => bail!("--config {config}: with several services, write SERVICE=FILE"),
+            };
+            if service.1.is_some() {
+                bail!("--config: two files for `{}`", service.0.name());
+            }
+            service.1 = Some(PathBuf::from(path));
+        }
+        Ok(plan)
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -61,51 +114,73 @@ pub fn shutdown_on_signals() -> Result<Shutdown> {
 }
 
 pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
+    let plan = args.plan()?;
     let shutdown = shutdown_on_signals()?;
     let bus = Bus::open(connect).context("opening the bus")?;
-    match args.service {
+    if let [(service, config)] = plan.as_slice() {
+        return run_one(&bus, *service, config, &shutdown);
+    }
+    // Several: one thread each; the first to end (an error, or a sim that finished) ends them all.
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = plan
+            .iter()
+            .map(|(service, config)| {
+                let (bus, shutdown) = (&bus, &shutdown);
+                let handle = std::thread::Builder::new()
+                    .name(service.name().into())
+                    .spawn_scoped(scope, move || {
+                        let result = run_one(bus, *service, config, shutdown);
+                        shutdown.trigger();
+                        result.with_context(|| format!("service {}", service.name()))
+                    })
+                    .context("starting a service thread")?;
+                Ok(handle)
+            })
+            .collect::<Result<_>>()?;
+        // The first error is returned (and reported once, by main); any later ones are only printed.
+        let mut first_error = None;
+        for handle in handles {
+            let result = handle
+                .join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("a service thread panicked")));
+            if let Err(e) = result {
+                match first_error {
+                    None => first_error = Some(e),
+                    Some(_) => eprintln!("comanip run: also: {e:#}"),
+                }
+            }
+        }
+        first_error.map_or(Ok(()), Err)
+    })
+}
+
+fn run_one(bus: &Bus, service: Service, config: &Option<PathBuf>, shutdown: &Shutdown) -> Result<()> {
+    match service {
         Service::Sim => {
-            let config = match &args.config {
-                Some(path) => comanip_sim_node::Config::load(path)?,
+            let config = match config {
+                Some(path) => comanip_sim_node::Config::load(path)
+                    .with_context(|| format!("config {}", path.display()))?,
                 None => comanip_sim_node::Config::default(),
             };
-            sim_report(comanip_sim_node::run(&bus, &config, &shutdown)?)?
+            sim_report(comanip_sim_node::run(bus, &config, shutdown)?)?
         }
-        Service::Sensing => comanip_sensing::run(
-            &bus,
-            &load(&args.config, comanip_sensing::Config::load)?,
-            &shutdown,
-        )?,
-        Service::Intent => comanip_intent::run(
-            &bus,
-            &load(&args.config, comanip_intent::Config::load)?,
-            &shutdown,
-        )?,
-        Service::Ergonomics => comanip_ergonomics::run(
-            &bus,
-            &load(&args.config, comanip_ergonomics::Config::load)?,
-            &shutdown,
-        )?,
-        Service::Planner => comanip_planner::run(
-            &bus,
-            &load(&args.config, comanip_planner::Config::load)?,
-            &shutdown,
-        )?,
-        Service::Driver => comanip_driver::run(
-            &bus,
-            &load(&args.config, comanip_driver::Config::load)?,
-            &shutdown,
-        )?,
-        Service::Recorder => comanip_recorder::run(
-            &bus,
-            &load(&args.config, comanip_recorder::Config::load)?,
-            &shutdown,
-        )?,
-        Service::Dashboard => comanip_dashboard::run(
-            &bus,
-            &load(&args.config, comanip_dashboard::Config::load)?,
-            &shutdown,
-        )?,
+        Service::Sensing => {
+            comanip_sensing::run(bus, &load(config, comanip_sensing::Config::load)?, shutdown)?
+        }
+        Service::Intent => comanip_intent::run(bus, &load(config, comanip_intent::Config::load)?, shutdown)?,
+        Service::Ergonomics => {
+            comanip_ergonomics::run(bus, &load(config, comanip_ergonomics::Config::load)?, shutdown)?
+        }
+        Service::Planner => {
+            comanip_planner::run(bus, &load(config, comanip_planner::Config::load)?, shutdown)?
+        }
+        Service::Driver => comanip_driver::run(bus, &load(config, comanip_driver::Config::load)?, shutdown)?,
+        Service::Recorder => {
+            comanip_recorder::run(bus, &load(config, comanip_recorder::Config::load)?, shutdown)?
+        }
+        Service::Dashboard => {
+            comanip_dashboard::run(bus, &load(config, comanip_dashboard::Config::load)?, shutdown)?
+        }
     }
     Ok(())
 }
