@@ -9,6 +9,14 @@ command -v g++ >/dev/null 2>&1 || need_apt+=(g++)
 command -v make >/dev/null 2>&1 || need_apt+=(make)
 # Bullet in double precision for the simulator (sim/build.rs links it through pkg-config bullet-float64).
 pkg-config --exists bullet-float64 2>/dev/null || need_apt+=(libbullet-dev)
+# The deployment's fault tests (tests/deploy/faults.sh): debootstrap for the image's local Debian base,
+# openssl for the certificates, docker-compose (Debian's) for the stack. Docker Engine itself is not installed
+# here (scripts/test.sh stops when it is missing unless COMANIP_SKIP_DEPLOY=1).
+command -v debootstrap >/dev/null 2>&1 || [ -x /usr/sbin/debootstrap ] || need_apt+=(debootstrap)
+command -v openssl >/dev/null 2>&1 || need_apt+=(openssl)
+if command -v docker >/dev/null 2>&1 && ! command -v docker-compose >/dev/null 2>&1; then
+    need_apt+=(docker-compose)
+fi
 # `nice` (coreutils) is used by `comanip bench bus`; it is always there on Debian.
 
 if [ ${#need_apt[@]} -gt 0 ]; then

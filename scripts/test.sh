@@ -22,4 +22,14 @@ cargo test --release --workspace --no-fail-fast
 step "independent checks (Python readers of our files)"
 scripts/python-checks.sh
 
+step "deployment fault tests (the compose stack in Docker, built from this release binary)"
+if [ "${COMANIP_SKIP_DEPLOY:-0}" = 1 ]; then
+    echo "skipped (COMANIP_SKIP_DEPLOY=1)"
+elif ! docker info >/dev/null 2>&1; then
+    echo "tests/deploy/faults.sh needs a running Docker Engine (COMANIP_SKIP_DEPLOY=1 skips this step)" >&2
+    exit 1
+else
+    tests/deploy/faults.sh
+fi
+
 echo; echo "all checks passed ($(date +%T))"

@@ -33,56 +33,6 @@ const MAX_ANGULAR_ACCELERATION: f64 = 5.0;
 /// ISO/TS 15066 transient contact limit for the hand, N: the contact force the cell must stay below.
 const HAND_FORCE_LIMIT_N: f64 = 140.0;
 
-const CHILD_SERVICE: &str = "COMANIP_E2E_SERVICE";
-const CHILD_CONFIG: &str = "COMANIP_E2E_CONFIG";
-const CHILD_ENDPOINT: &str = "COMANIP_E2E_ENDPOINT";
-const CHILD_CELL: &str = "COMANIP_E2E_CELL";
-
-/// Not a test: in a child process started by [`Cell::spawn`] (the variables set) it runs one service with its
-/// TOML config until killed (the sim: until its scenario ends); in the test run itself it does nothing.
-#[test]
-fn service_child() {
-    let Ok(service) = std::env::var(CHILD_SERVICE) else {
-        return;
-    };
-    let var = |k: &str| std::env::var(k).unwrap_or_else(|_| panic!("{k} unset"));
-    let config = PathBuf::from(var(CHILD_CONFIG));
-    let bus = Bus::open(&ConnectArgs {
-        connect: vec![var(CHILD_ENDPOINT)],
-        cell: var(CHILD_CELL),
-        ..Default::default()
-    })
-    .expect("open the bus");
-    let shutdown = comanip_bus::Shutdown::new();
-    let result = match service.as_str() {
-        "sim" => comanip_sim_node::Config::load(&config)
-            .and_then(|c| comanip_sim_node::run(&bus, &c, &shutdown))
-            .map(|r| eprintln!("sim: {r:?}"))
-            .map_err(|e| e.to_string()),
-        "sensing" => comanip_sensing::Config::load(&config)
-            .map_err(|e| e.to_string())
-            .and_then(|c| comanip_sensing::run(&bus, &c, &shutdown).map_err(|e| e.to_string())),
-        "intent" => comanip_intent::Config::load(&config)
-            .map_err(|e| e.to_string())
-            .and_then(|c| comanip_intent::run(&bus, &c, &shutdown).map_err(|e| e.to_string())),
-        "ergonomics" => comanip_ergonomics::Config::load(&config)
-            .map_err(|e| e.to_string())
-            .and_then(|c| comanip_ergonomics::run(&bus, &c, &shutdown).map_err(|e| e.to_string())),
-        "planner" => comanip_planner::Config::load(&config)
-            .map_err(|e| e.to_string())
-            .and_then(|c| comanip_planner::run(&bus, &c, &shutdown).map_err(|e| e.to_string())),
-        "driver" => comanip_driver::Config::load(&config)
-            .map_err(|e| e.to_string())
-            .and_then(|c| comanip_driver::run(&bus, &c, &shutdown).map_err(|e| e.to_string())),
-        other => Err(format!("unknown service {other}")),
-    };
-    if let Err(e) = result {
-        eprintln!("{service}: {e}");
-        std::process::exit(1);
-    }
-    std::process::exit(0);
-}
-
 /// One cell: a router, a bus in this process, the service processes and their config/log directory.
 struct Cell {
     name: String,
@@ -116,28 +66,18 @@ impl Cell {
         self.dir.path().join(file)
     }
 
-    /// Starts `service` in its own process; its stderr goes to `<dir>/<service>.log`. Without a config that is
-    /// `comanip run <service>` (the documented defaults); with one, this test executable re-run as
-    /// [`service_child`], because `comanip run <service> --config FILE` currently hands FILE to zenoh (the global
-    /// `--config` flag wins over the subcommand's).
+    /// Starts `service` in its own process, `comanip run <service> [--config FILE]` (without a config, the
+    /// documented defaults); its stderr goes to `<dir>/<service>.log`.
     fn spawn(&mut self, service: &'static str, config: &str) {
         let log = std::fs::File::create(self.path(&format!("{service}.log"))).expect("log file");
-        let mut c = if config.is_empty() {
-            let mut c = comanip(&self.endpoint, &self.name);
-            c.arg("run").arg(service);
-            c
-        } else {
+        let mut c = comanip(&self.endpoint, &self.name);
+        c.arg("run").arg(service);
+        if !config.is_empty() {
             let config_path = self.path(&format!("{service}.toml"));
             std::fs::write(&config_path, config).expect("write config");
-            let mut c = std::process::Command::new(std::env::current_exe().expect("test executable"));
-            c.args(["--exact", "service_child", "--nocapture", "--test-threads=1"])
-                .env(CHILD_SERVICE, service)
-                .env(CHILD_CONFIG, &config_path)
-                .env(CHILD_ENDPOINT, &self.endpoint)
-                .env(CHILD_CELL, &self.name)
-                .stdin(Stdio::null());
-            c
-        };
+            c.arg("--config").arg(&config_path);
+        }
+        c.stdin(Stdio::null());
         c.current_dir(self.dir.path()).stdout(Stdio::null()).stderr(log);
         if let Some(mut old) = self.procs.insert(service, Proc::spawn(&mut c)) {
             old.kill();
@@ -332,27 +272,42 @@ fn check_peg_in_hole(summary: &Summary) {
     );
 }
 
-/// Runs peg-in-hole on `model` (None: the bundled model) in a multi-process cell and checks it.
+/// Runs peg-in-hole on `model` (None: the bundled model) in a multi-process cell and checks it; prints when the
+/// peg first went into the right hole, so the logs show the margin to the scenario's end (20 s).
 fn peg_in_hole_run(cell_name: &str, model: Option<PathBuf>) {
     let mut cell = Cell::new(cell_name);
     let model = model.unwrap_or_else(|| write_bundled_model(&cell));
     cell.start_services(&model, "", "");
     let monitor = Monitor::start(&cell.bus).expect("monitor");
+    let inserted_at: Arc<Mutex<Option<f64>>> = Arc::default();
+    let i = inserted_at.clone();
+    let _state_sub = cell
+        .bus
+        .subscribe(&streams::ROBOT_STATE, move |r| {
+            let p = r.message.pose.position.to_array();
+            let dxy = ((p[0] - RIGHT_HOLE_XY[0]).powi(2) + (p[1] - RIGHT_HOLE_XY[1]).powi(2)).sqrt();
+            if p[2] < PEG_IN_HOLE_Z && dxy < 0.015 {
+                i.lock()
+                    .unwrap()
+                    .get_or_insert(r.message.header.stamp.as_secs_f64());
+            }
+        })
+        .expect("subscribe robot/state");
     cell.start_sim("peg-in-hole", None);
-    cell.wait_sim(Duration::from_secs(40));
+    cell.wait_sim(Duration::from_secs(120));
+    eprintln!(
+        "peg-in-hole ({cell_name}): peg first in the right hole at {:?} s of 20 s",
+        *inserted_at.lock().unwrap()
+    );
     check_peg_in_hole(&monitor.summary());
 }
 
 #[test]
-#[ignore = "marginal on the current cell with the bundled model: the flange ends at z 0.405-0.419 m over three \
-            runs (limit < 0.41 m, peg end within ~1 cm of the plate top); the belief checks pass; see the report"]
 fn peg_in_hole_finds_the_goal_and_inserts_the_peg() {
     peg_in_hole_run("e2e-peg", None);
 }
 
 #[test]
-#[ignore = "marginal like the bundled-model run: passed alone (flange z 0.370 m), failed with the other tests in \
-            parallel on 2 cores (z 0.456 m, peg not inserted); see the report"]
 fn teach_fit_run_peg_in_hole_on_the_fitted_model() {
     let work = tempfile::tempdir().expect("temp dir");
     let (_router, endpoint) = router();
@@ -396,10 +351,12 @@ fn teach_and_fit(endpoint: &str, cell: &str, scenario: &str, demos: u32, dir: &P
     );
 }
 
+/// Why it holds contact under load: on the 126 N/mm table the admittance is well damped only with
+/// `D >= 2 zeta sqrt(M K_e)` (eq. 20, about 2700 Ns/m at 10 kg), which the planner's plans raise the damping
+/// towards; a starved planner whose plan expires used to hand the contact to the fallback's 600 Ns/m (zeta 0.27),
+/// which chatters off the table. The driver's fallback now keeps the plan's higher damping
+/// (`fallback.keep_plan_damping`), so a late plan costs at most a stiffer feel, not the contact.
 #[test]
-#[ignore = "flaky under load: 0 contact losses and peak 16.7-17.0 N in 3 runs alone, but 1 loss (>= 5 ms) in a \
-            full parallel test run on 2 cores (2026-12-12); the well-damped plan arrives late when the planner \
-            process is starved. Run with --ignored."]
 fn contact_stiff_well_damped_keeps_contact_below_the_force_limit() {
     let mut cell = Cell::new("e2e-stiff");
     let demos = cell.path("demos");
@@ -477,21 +434,15 @@ fn sorted_commands(log: &Mutex<CommandLog>) -> (Vec<RobotCommand>, u64) {
     (c, g.undecodable)
 }
 
+/// One run checks fallback, recovery and the continuity of the commanded velocity through both switches.
 #[test]
-fn planner_killed_driver_falls_back_and_recovers() {
-    planner_kill_run("e2e-kill-planner", false);
+fn planner_killed_driver_falls_back_and_recovers_with_continuous_velocity() {
+    planner_kill_run("e2e-kill-planner");
 }
 
-#[test]
-#[ignore = "fails on the current driver: commanded velocity steps to zero in one tick in Follow mode (about \
-            0.012 m/s in 1 ms at 2 m/s^2) and small excesses of ~10 % over max_acceleration * dt; see the report"]
-fn planner_killed_commanded_velocity_stays_continuous() {
-    planner_kill_run("e2e-kill-planner-continuity", true);
-}
-
-/// Kills the planner at 5 s of sim time and restarts it 1.5 s later; checks fallback and recovery, and (with
-/// `check_continuity`) that the commanded velocity never steps beyond the acceleration limits.
-fn planner_kill_run(cell_name: &str, check_continuity: bool) {
+/// Kills the planner at 5 s of sim time and restarts it 1.5 s later; checks fallback and recovery, and that the
+/// commanded velocity never steps beyond the acceleration limits.
+fn planner_kill_run(cell_name: &str) {
     let mut cell = Cell::new(cell_name);
     let model = write_bundled_model(&cell);
     // A plan is valid for one MPC step (45 ms) so that its expiry, the driver's only sign of a dead planner,
@@ -580,15 +531,13 @@ fn planner_kill_run(cell_name: &str, check_continuity: bool) {
     );
     assert_eq!(undecodable, 0, "undecodable commands on robot/command");
     assert!(cmds.len() > 10_000, "only {} commands seen", cmds.len());
-    if check_continuity {
-        assert!(
-            violations.is_empty(),
-            "{} commanded velocity steps beyond the acceleration limits ({MAX_ACCELERATION} m/s^2, \
-             {MAX_ANGULAR_ACCELERATION} rad/s^2); first ones:\n{}",
-            violations.len(),
-            violations[..violations.len().min(8)].join("\n")
-        );
-    }
+    assert!(
+        violations.is_empty(),
+        "{} commanded velocity steps beyond the acceleration limits ({MAX_ACCELERATION} m/s^2, \
+         {MAX_ANGULAR_ACCELERATION} rad/s^2); first ones:\n{}",
+        violations.len(),
+        violations[..violations.len().min(8)].join("\n")
+    );
 }
 
 /// A WrenchStamped's CDR payload with NaN in force.x (encode refuses NaN, so it is patched in afterwards).
@@ -608,22 +557,13 @@ fn nan_wrench_payload(stamp: Time) -> Vec<u8> {
     bytes
 }
 
-#[test]
-fn nan_wrench_makes_the_driver_hold() {
-    nan_wrench_run("e2e-nan-wrench", false);
-}
-
-#[test]
-#[ignore = "fails on the current sim: with every command a Hold at a fixed pose and zero twist, the simulated \
-            robot still drifts ~9 mm over 4.5 s; see the report"]
-fn nan_wrench_robot_holds_position() {
-    nan_wrench_run("e2e-nan-wrench-position", true);
-}
-
 /// Kills sensing at 3 s and publishes NaN wrenches in its place; checks the driver holds and reports it, that no
-/// bad command leaves it, that the commanded pose stays put and (with `check_robot`) that the robot does.
-fn nan_wrench_run(cell_name: &str, check_robot: bool) {
-    let mut cell = Cell::new(cell_name);
+/// bad command leaves it, that the commanded pose stays put and that the robot does (the sim latches the pose a
+/// hold starts at; re-reading the measured pose on every hold let the person's push walk the robot ~9 mm in
+/// 4.5 s, so the bound is the servo's give under the person's 30 N, 0.06 mm, with margin).
+#[test]
+fn nan_wrench_makes_the_driver_hold_and_the_robot_holds_position() {
+    let mut cell = Cell::new("e2e-nan-wrench");
     let model = write_bundled_model(&cell);
     cell.start_services(&model, "", "[timing]\nstatus_rate_hz = 500.0\n");
     let (clock, _clock_sub) = sim_clock(&cell.bus);
@@ -761,15 +701,55 @@ fn nan_wrench_run(cell_name: &str, check_robot: bool) {
         "the commanded position moved {:.3} mm while holding",
         command_drift * 1e3
     );
-    if check_robot {
-        assert!(
-            drift < 0.002,
-            "the robot moved {:.2} mm while holding",
-            drift * 1e3
-        );
-    }
+    assert!(
+        drift < 5e-4,
+        "the robot moved {:.3} mm while holding (limit 0.5 mm)",
+        drift * 1e3
+    );
     assert!(
         max_speed_held < 1e-3,
         "commanded speed {max_speed_held:.2e} m/s while holding"
     );
+}
+
+/// `comanip bench cell --json`: the whole cell in processes, timed from outside (a short run). The figures
+/// depend on the machine's load, so they are printed and checked for being measured, not against the goals.
+#[test]
+fn bench_cell_reports_latency_period_error_and_mpc_rate() {
+    let out = std::process::Command::new(comanip_tests::comanip_bin())
+        .env_remove("COMANIP_CONNECT")
+        .env_remove("COMANIP_LISTEN")
+        .env_remove("COMANIP_ZENOH_CONFIG")
+        .args(["bench", "cell", "--seconds", "2", "--warmup", "1", "--json"])
+        .stdin(Stdio::null())
+        .output()
+        .expect("run comanip bench cell");
+    assert!(
+        out.status.success(),
+        "comanip bench cell failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("bench cell: {text}");
+    let report: serde_json::Value = serde_json::from_str(text.trim()).expect("one JSON object");
+    assert!(report["raw_stamped_inline"].as_f64().unwrap() > 0.99, "{report}");
+    for phase in ["idle", "busy"] {
+        let p = &report[phase];
+        let f = |k: &str| {
+            p[k].as_f64()
+                .unwrap_or_else(|| panic!("{phase}.{k} missing: {p}"))
+        };
+        assert!(f("ticks") >= 1000.0, "{phase}: {p}");
+        assert!(f("latency_samples") >= 0.9 * f("ticks"), "{phase}: {p}");
+        assert!(f("sensor_to_command_p50_us") > 0.0, "{phase}: {p}");
+        assert!(
+            f("sensor_to_command_p99_us") >= f("sensor_to_command_p50_us"),
+            "{phase}: {p}"
+        );
+        assert!(
+            f("period_error_p99_us") >= f("period_error_p50_us"),
+            "{phase}: {p}"
+        );
+        assert!(f("plans_per_s") > 0.0, "{phase}: no plans: {p}");
+    }
 }

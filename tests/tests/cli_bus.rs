@@ -97,3 +97,57 @@ fn a_killed_service_vanishes_from_comanip_services() {
     }
     assert!(gone, "the killed service is still listed");
 }
+
+#[test]
+fn two_services_share_one_process() {
+    let (_router, endpoint) = router();
+    let cell = "colocated1";
+    let dir = std::env::temp_dir().join(format!("comanip-colocated-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let driver_toml = dir.join("driver.toml");
+    std::fs::write(&driver_toml, "[timing]\nstatus_rate_hz = 20.0\n").unwrap();
+    let mut both = Proc::spawn(
+        comanip(&endpoint, cell)
+            .args(["run", "sensing", "driver", "--config"])
+            .arg(format!("driver={}", driver_toml.display())),
+    );
+    let mut seen = Vec::new();
+    for _ in 0..20 {
+        seen = services(&endpoint, cell);
+        if seen.contains(&"sensing".to_string()) && seen.contains(&"driver".to_string()) {
+            break;
+        }
+    }
+    assert!(
+        seen.contains(&"sensing".to_string()) && seen.contains(&"driver".to_string()),
+        "one process, two services: {seen:?}"
+    );
+    both.kill();
+
+    // A bad config of one of them names it; a config for a service not named, or an unnamed one, is refused.
+    std::fs::write(&driver_toml, "[timing]\nstatus_rate_hz = -1.0\n").unwrap();
+    let out = comanip(&endpoint, cell)
+        .args(["run", "sensing", "driver", "--config"])
+        .arg(format!("driver={}", driver_toml.display()))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("status_rate_hz"), "{err}");
+    for (config, says) in [
+        (
+            format!("planner={}", driver_toml.display()),
+            "not one of the services named",
+        ),
+        (driver_toml.display().to_string(), "SERVICE=FILE"),
+    ] {
+        let out = comanip(&endpoint, cell)
+            .args(["run", "sensing", "driver", "--config", &config])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(err.contains(says), "{config}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -34,6 +34,20 @@ fn demo_runs_the_cell_and_infers_both_goals() {
     }
     assert!(summary["plans"].as_u64().unwrap() > 100, "the MPC planned");
     assert_eq!(summary["plan_status"][3], 0, "no failed solves");
+    // The loop timing summarises the run's status windows (about 50 per simulated second), not the last one.
+    let windows = summary["loop_windows"].as_u64().unwrap();
+    let sim_s = summary["sim_time_s"].as_f64().unwrap();
+    assert!(
+        windows as f64 > 20.0 * sim_s,
+        "{windows} status windows in {sim_s} s"
+    );
+    let timing = &summary["loop_timing"];
+    let (p50, p99) = (
+        timing["period_p50_us"].as_f64().unwrap(),
+        timing["period_p99_us"].as_f64().unwrap(),
+    );
+    assert!(p50 > 0.0 && p50 <= p99, "period p50 {p50} p99 {p99}");
+    assert!(summary["loop_period_p99_worst_us"].as_f64().unwrap() >= p99);
     // The log was written with every message it received.
     assert_eq!(report["record"]["dropped"], 0);
     assert!(out.path().join("peg-in-hole.mcap").exists());

@@ -13,6 +13,16 @@ use comanip_bus::{Bus, ConnectArgs, Shutdown};
 use comanip_recorder::Log;
 use comanip_recorder::load::{LOAD_STREAMS, LoadSent, publish_load};
 
+/// The tests of this file each drive a recorder with 8 streams at 1 kHz; run side by side on 2 cores they
+/// starved each other's zenoh threads (a 164 ms stall that dropped 30 ticks of the 30 s run), so they take turns.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn comanip_binary() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     // target/release/deps/record_e2e-<hash> -> target/release/comanip
@@ -122,11 +132,57 @@ fn read_per_stream(path: &Path, cell: &str) -> (Vec<Vec<Vec<u8>>>, comanip_recor
     (got, outcome)
 }
 
+/// Receive latency per load stream, µs, sorted: a message's `log_time` (receive time) minus the wall time its
+/// tick was published (a load message of tick `k` is stamped `k` ms, its `publish_time`).
+fn latencies_us(path: &Path, cell: &str, tick_wall_ns: &[u64]) -> Vec<Vec<f64>> {
+    let log = Log::open(path).unwrap();
+    let mut out = vec![Vec::new(); LOAD_STREAMS.len()];
+    log.for_each(|m| {
+        let i = LOAD_STREAMS
+            .iter()
+            .position(|s| m.channel.topic == format!("/comanip/{cell}/{}", s.name))
+            .unwrap();
+        let k = (m.publish_time / 1_000_000) as usize;
+        out[i].push(m.log_time.saturating_sub(tick_wall_ns[k]) as f64 * 1e-3);
+        Ok(())
+    })
+    .unwrap();
+    for v in &mut out {
+        v.sort_by(f64::total_cmp);
+    }
+    out
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// How many of `sent` are missing from `got`, which must be an in-order subsequence of it, and the first missing
+/// index.
+fn missing(got: &[Vec<u8>], sent: &[Vec<u8>]) -> (usize, Option<usize>) {
+    let mut next = 0;
+    let mut first = None;
+    for (k, message) in got.iter().enumerate() {
+        let Some(at) = sent[next..].iter().position(|p| p == message) else {
+            panic!("recorded message {k} was not published (or out of order)");
+        };
+        if at > 0 && first.is_none() {
+            first = Some(next);
+        }
+        next += at + 1;
+    }
+    if next < sent.len() && first.is_none() {
+        first = Some(next);
+    }
+    (sent.len() - got.len(), first)
+}
+
+// The 1 kHz streams drop rather than block when zenoh's transmit queue is full. With express QoS (each message in
+// a batch of its own) this test lost 3 % of the samples on this loaded machine, in bursts of a few ticks when the
+// transmit thread ran late; batched (the streams' QoS now) it loses none.
 #[test]
-#[ignore = "fails on this shared 2-core machine: zenoh drops ~0.3 % of the 1 kHz samples in transport under \
-            load (drop-when-congested QoS) before the recorder sees them; the recorder itself drops none. \
-            Measured 2026-12-12: published 240008, received and written 239230, dropped 0. Run with --ignored."]
 fn records_eight_streams_at_1khz_for_30_s_exactly_as_published() {
+    let _turn = one_at_a_time();
     let cell = format!("rec{}", std::process::id());
     let (bus, endpoint) = listening_bus(&cell);
     let dir = tempfile::tempdir().unwrap();
@@ -150,13 +206,32 @@ fn records_eight_streams_at_1khz_for_30_s_exactly_as_published() {
         "published {total} in {:.2} s ({} late ticks); recorder: received {} written {} dropped {}",
         sent.wall_s, sent.late_ticks, report["received"], report["written"], report["dropped"]
     );
+    for (i, l) in latencies_us(&out, &cell, &sent.tick_wall_ns).iter().enumerate() {
+        eprintln!(
+            "{:<18} latency publish->recorder p50 {:7.0} us  p99 {:7.0} us  max {:7.0} us",
+            LOAD_STREAMS[i].name,
+            percentile(l, 0.5),
+            percentile(l, 0.99),
+            l[l.len() - 1]
+        );
+    }
+    let (got, outcome) = read_per_stream(&out, &cell);
+    for (i, stream) in LOAD_STREAMS.iter().enumerate() {
+        let bytes: usize = sent.payloads[i].iter().map(Vec::len).sum();
+        let (lost, first) = missing(&got[i], &sent.payloads[i]);
+        eprintln!(
+            "{:<18} published {} ({bytes} B), recorded {}, missing {lost} (first {first:?})",
+            stream.name,
+            sent.payloads[i].len(),
+            got[i].len()
+        );
+    }
     assert!(total >= 8 * 29_000, "the publisher only managed {total} messages");
     assert_eq!(report["dropped"], 0, "{report}");
     assert_eq!(report["unknown"], 0, "{report}");
     assert_eq!(report["written"].as_u64(), Some(total), "{report}");
-
-    let (got, outcome) = read_per_stream(&out, &cell);
     assert!(outcome.complete && outcome.stopped.is_none(), "{outcome:?}");
+
     for (i, stream) in LOAD_STREAMS.iter().enumerate() {
         assert_eq!(got[i].len(), sent.payloads[i].len(), "{}: count", stream.name);
         let bytes_got: usize = got[i].iter().map(Vec::len).sum();
@@ -197,6 +272,7 @@ fn messages_in_complete_chunks(bytes: &[u8]) -> u64 {
 
 #[test]
 fn a_sigkilled_recorder_leaves_its_complete_chunks_and_recover_makes_the_file_whole() {
+    let _turn = one_at_a_time();
     let cell = format!("kill{}", std::process::id());
     let (bus, endpoint) = listening_bus(&cell);
     let dir = tempfile::tempdir().unwrap();
@@ -236,28 +312,22 @@ fn a_sigkilled_recorder_leaves_its_complete_chunks_and_recover_makes_the_file_wh
         messages_in_complete_chunks(&bytes),
         "every complete chunk reads back"
     );
-    // What survived is what was published, byte for byte and in order. Zenoh may drop a sample in transport
-    // under load (the 1 kHz streams drop rather than block), so each recorded stream must be an in-order
-    // subsequence of the published one, missing at most 1 % of the published prefix it covers.
+    // What survived is exactly the start of what was published, byte for byte and in order: nothing is lost in
+    // transport, and the chunk open at the kill is what goes missing.
     for (i, stream) in LOAD_STREAMS.iter().enumerate() {
         let n = got[i].len();
         assert!(n > 0 && n <= sent.payloads[i].len(), "{}: {n}", stream.name);
-        let mut next = 0;
-        for (k, message) in got[i].iter().enumerate() {
-            let Some(at) = sent.payloads[i][next..].iter().position(|p| p == message) else {
-                panic!(
-                    "{}: recorded message {k} was not published (or out of order)",
-                    stream.name
-                );
-            };
-            next += at + 1;
-        }
-        let lost = next - n;
+        let (_, first) = missing(&got[i], &sent.payloads[i]);
         eprintln!(
-            "{}: {n} recorded, {lost} lost in transport before the last one",
+            "{}: {n} recorded of {} published, first gap {first:?}",
+            stream.name,
+            sent.payloads[i].len()
+        );
+        assert!(
+            got[i][..] == sent.payloads[i][..n],
+            "{}: the recorded messages are not the first {n} published (first gap at {first:?})",
             stream.name
         );
-        assert!(lost * 100 <= next, "{}: {lost} of {next} lost", stream.name);
     }
 
     let fixed = dir.path().join("fixed.mcap");
