@@ -16,11 +16,12 @@
 //!   QoS, so `put` never blocks; zenoh's `put` itself makes about 3 small allocations per call, measured in
 //!   `tests/put_alloc.rs`, so `timing.command_thread = true` hands the command to a publisher thread through a
 //!   one-slot mailbox instead, at the price of a thread wake-up per command), and every `1/status_rate_hz`, and
-//!   at once on a change of mode, copies its snapshot and timing into the status mailbox (`try_lock`; a busy
-//!   mailbox is tried again on the next tick) and wakes the status thread. So a mode change (MPC -> fallback)
-//!   is on `driver/status` with the stamp of the tick it happened in, not up to a status period later.
-//! - the status thread: waits for a report, builds `DriverStatus` (strings, vectors: allocation is fine here)
-//!   and publishes it.
+//!   at once on a change of mode, copies its snapshot and timing into the status queue (`try_lock`; a busy
+//!   queue is tried again on the next tick) and wakes the status thread. So a mode change (MPC -> fallback)
+//!   is on `driver/status` with the stamp of the tick it happened in, not up to a status period later, and two
+//!   changes before the status thread wakes (fallback, then hold a tick later) are both published.
+//! - the status thread: takes the reports oldest first, builds `DriverStatus` (strings, vectors: allocation is
+//!   fine here) and publishes each.
 
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::{Duration, Instant};
@@ -54,9 +55,8 @@ pub enum Error {
 }
 
 /// A one-slot hand-off between two threads: the newest value wins, and each side holds the lock only to copy
-/// it. Used for the robot state and the wrench (zenoh's threads -> the driver thread), the command (driver
-/// thread -> publisher thread, `timing.command_thread = true`) and the status report (driver thread -> status
-/// thread).
+/// it. Used for the robot state and the wrench (zenoh's threads -> the driver thread) and the command (driver
+/// thread -> publisher thread, `timing.command_thread = true`); status reports go through a [`ReportQueue`].
 struct Mailbox<T> {
     slot: Mutex<Option<T>>,
     ready: Condvar,
@@ -74,18 +74,6 @@ impl<T: Copy> Mailbox<T> {
     fn post(&self, value: T) {
         *lock(&self.slot) = Some(value);
         self.ready.notify_one();
-    }
-
-    /// As [`Self::post`], unless the other side holds the lock: then nothing, and false (the real-time side
-    /// tries again on its next tick rather than wait).
-    fn try_post(&self, value: T) -> bool {
-        let Ok(mut slot) = self.slot.try_lock() else {
-            return false;
-        };
-        *slot = Some(value);
-        drop(slot);
-        self.ready.notify_one();
-        true
     }
 
     /// A copy of the value (`None` inside when there is none yet), unless the other side holds the lock.
@@ -111,6 +99,93 @@ impl<T: Copy> Mailbox<T> {
             .wait_timeout_while(guard, timeout, |v| !v.as_ref().is_some_and(&ready))
             .unwrap_or_else(PoisonError::into_inner);
         (*guard, waited.timed_out())
+    }
+}
+
+/// The driver thread's status reports waiting for the status thread, oldest first, in fixed storage: up to `N`,
+/// so no change of mode is lost to a later one while the status thread sleeps. When it is full (the status
+/// thread far behind), a new report replaces the oldest, which is counted.
+struct ReportQueue<T, const N: usize> {
+    ring: Mutex<Ring<T, N>>,
+    ready: Condvar,
+}
+
+/// The storage of a [`ReportQueue`].
+struct Ring<T, const N: usize> {
+    items: [Option<T>; N],
+    head: usize,
+    len: usize,
+    overwritten: u64,
+}
+
+impl<T, const N: usize> Ring<T, N> {
+    /// Appends `value`, replacing the oldest item when full.
+    fn push(&mut self, value: T) {
+        if self.len == N {
+            self.head = (self.head + 1) % N;
+            self.len -= 1;
+            self.overwritten += 1;
+        }
+        let tail = (self.head + self.len) % N;
+        self.items[tail] = Some(value);
+        self.len += 1;
+    }
+}
+
+/// Status reports the driver thread may queue before the status thread takes them.
+const STATUS_QUEUE: usize = 8;
+
+impl<T: Copy, const N: usize> ReportQueue<T, N> {
+    fn new() -> Self {
+        Self {
+            ring: Mutex::new(Ring {
+                items: [None; N],
+                head: 0,
+                len: 0,
+                overwritten: 0,
+            }),
+            ready: Condvar::new(),
+        }
+    }
+
+    /// Appends `value` and wakes the status thread, unless it holds the lock: then nothing, and false (the
+    /// real-time side tries again on its next tick rather than wait).
+    fn try_post(&self, value: T) -> bool {
+        let Ok(mut ring) = self.ring.try_lock() else {
+            return false;
+        };
+        ring.push(value);
+        drop(ring);
+        self.ready.notify_one();
+        true
+    }
+
+    /// Appends `value` and wakes the status thread, waiting for the lock (off the real-time path).
+    fn post(&self, value: T) {
+        lock(&self.ring).push(value);
+        self.ready.notify_one();
+    }
+
+    /// The oldest report, waiting at most `timeout` for one.
+    fn take_within(&self, timeout: Duration) -> Option<T> {
+        let guard = lock(&self.ring);
+        let (mut ring, _) = self
+            .ready
+            .wait_timeout_while(guard, timeout, |r| r.len == 0)
+            .unwrap_or_else(PoisonError::into_inner);
+        if ring.len == 0 {
+            return None;
+        }
+        let head = ring.head;
+        ring.head = (head + 1) % N;
+        ring.len -= 1;
+        ring.items[head].take()
+    }
+
+    /// Reports replaced before the status thread took them.
+    #[cfg(test)]
+    fn overwritten(&self) -> u64 {
+        lock(&self.ring).overwritten
     }
 }
 
@@ -245,7 +320,7 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
         buffer: PlanBuffer::boxed(),
         rejects: [0; RejectReason::COUNT],
     }));
-    let status = Mailbox::<StatusReport>::new();
+    let status = ReportQueue::<StatusReport, STATUS_QUEUE>::new();
 
     let s = Arc::clone(&states);
     let _state_sub = bus.subscribe(&streams::ROBOT_STATE, move |received| {
@@ -346,7 +421,7 @@ fn control_loop(
     states: &Mailbox<StateInput>,
     wrenches: &Mailbox<WrenchInput>,
     plans: &Mutex<PlanMailbox>,
-    status: &Mailbox<StatusReport>,
+    status: &ReportQueue<StatusReport, STATUS_QUEUE>,
     mut sink: CommandSink<'_>,
 ) -> Result<(), Error> {
     let mut driver = Driver::new(config);
@@ -442,4 +517,44 @@ fn control_loop(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_reports_before_the_status_thread_wakes_are_both_taken_in_order() {
+        let queue = ReportQueue::<u32, 4>::new();
+        assert!(queue.try_post(1)); // fallback
+        assert!(queue.try_post(2)); // hold, a tick later
+        assert_eq!(queue.take_within(Duration::ZERO), Some(1));
+        assert_eq!(queue.take_within(Duration::ZERO), Some(2));
+        assert_eq!(queue.take_within(Duration::from_millis(1)), None);
+        assert_eq!(queue.overwritten(), 0);
+    }
+
+    #[test]
+    fn a_full_queue_replaces_its_oldest_report_and_counts_it() {
+        let queue = ReportQueue::<u32, 3>::new();
+        for v in 1..=5 {
+            queue.post(v);
+        }
+        assert_eq!(queue.overwritten(), 2);
+        let taken: Vec<_> = std::iter::from_fn(|| queue.take_within(Duration::ZERO)).collect();
+        assert_eq!(taken, [3, 4, 5]);
+        // It wraps around and keeps working after being drained.
+        queue.post(6);
+        assert_eq!(queue.take_within(Duration::ZERO), Some(6));
+    }
+
+    #[test]
+    fn a_report_wakes_a_waiting_status_thread() {
+        let queue = Arc::new(ReportQueue::<u32, 2>::new());
+        let q = Arc::clone(&queue);
+        let waiter = std::thread::spawn(move || q.take_within(Duration::from_secs(10)));
+        std::thread::sleep(Duration::from_millis(20));
+        queue.post(7);
+        assert_eq!(waiter.join().unwrap(), Some(7));
+    }
 }
