@@ -55,8 +55,19 @@ enum Command {
     Dashboard(cmd::dashboard::Args),
 }
 
-fn main() -> Result<()> {
-    let cli = Cli::parse();
+/// Errors are reported once, here: the message with its chain of causes and exit status 1, without a backtrace
+/// (which `RUST_BACKTRACE=1` would otherwise print after a user error such as a bad config key).
+fn main() -> std::process::ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Router => cmd::router::run(&cli.connect),
         Command::Topics(args) => cmd::topics::run(&cli.connect, &args),

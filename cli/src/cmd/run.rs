@@ -30,17 +30,11 @@ pub enum Service {
 }
 
 impl Service {
-    fn name(self) -> &'static str {
-        match self {
-            Self::Sim => "sim",
-            Self::Sensing => "sensing",
-            Self::Intent => "intent",
-            Self::Ergonomics => "ergonomics",
-            Self::Planner => "planner",
-            Self::Driver => "driver",
-            Self::Recorder => "recorder",
-            Self::Dashboard => "dashboard",
-        }
+    fn name(self) -> String {
+        use clap::ValueEnum;
+        // The same name clap parses (`comanip run driver`), so the two can never disagree.
+        self.to_possible_value()
+            .map_or_else(|| "service".into(), |v| v.get_name().to_owned())
     }
 }
 
@@ -127,7 +121,7 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
             .map(|(service, config)| {
                 let (bus, shutdown) = (&bus, &shutdown);
                 let handle = std::thread::Builder::new()
-                    .name(service.name().into())
+                    .name(service.name())
                     .spawn_scoped(scope, move || {
                         let result = run_one(bus, *service, config, shutdown);
                         shutdown.trigger();
