@@ -177,6 +177,23 @@ impl fmt::Display for BusReport {
     }
 }
 
+/// A TCP endpoint on loopback with a port the OS just reported free (`tcp/127.0.0.1:PORT`), for a benchmark's
+/// own router.
+pub fn free_loopback_endpoint() -> std::io::Result<String> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    Ok(format!("tcp/127.0.0.1:{port}"))
+}
+
+/// The 1-minute load average from `/proc/loadavg` (None off Linux), printed beside timing figures.
+pub fn load_average_1min() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
 /// The `q`-quantile of `samples` (sorted in place), nearest rank.
 pub fn quantile(samples: &mut [f64], q: f64) -> f64 {
     if samples.is_empty() {

@@ -28,6 +28,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
+use comanip_bus::bench::quantile;
 use comanip_bus::{Bus, BusError, ConnectArgs, Mode, Shutdown, Subscription};
 use comanip_protocol::streams;
 use serde::Serialize;
@@ -107,8 +108,11 @@ pub struct PhaseReport {
     pub load_average_1m: Option<[f64; 2]>,
     /// Sim steps (robot states) in the phase.
     pub ticks: u64,
-    /// Raw wrenches whose latency was measured.
+    /// Raw wrenches whose latency was measured (a command rendered them within 20 ms).
     pub latency_samples: u64,
+    /// Raw wrenches of the phase no command rendered within 20 ms, or whose compensated wrench never arrived:
+    /// not in the latency percentiles, so counted here.
+    pub unanswered_wrenches: u64,
     /// Median sensor-to-command latency, us.
     pub sensor_to_command_p50_us: f64,
     /// 99th percentile sensor-to-command latency, us.
@@ -173,7 +177,7 @@ const MISS_US: f64 = 500.0;
 const SIM_THREAD: &str = "bench-cell-sim";
 
 /// A table row: name, the figure of a phase, and a note.
-type Row = (&'static str, fn(&PhaseReport) -> f64, &'static str);
+type Row = (&'static str, fn(&PhaseReport) -> f64, Option<f64>);
 
 impl std::fmt::Display for CellBenchReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -199,38 +203,44 @@ impl std::fmt::Display for CellBenchReport {
             load(&self.idle),
             load(&self.busy)
         )?;
-        let rows: [Row; 13] = [
-            ("ticks", |p| p.ticks as f64, ""),
-            ("sensor-to-command p50 (us)", |p| p.sensor_to_command_p50_us, ""),
+        let rows: [Row; 14] = [
+            ("ticks", |p| p.ticks as f64, None),
+            ("sensor-to-command p50 (us)", |p| p.sensor_to_command_p50_us, None),
             (
                 "sensor-to-command p99 (us)",
                 |p| p.sensor_to_command_p99_us,
-                "goal <= 200",
+                Some(GOAL_LATENCY_P99_US),
             ),
-            ("sensor-to-command max (us)", |p| p.sensor_to_command_max_us, ""),
-            ("state-to-command p50 (us)", |p| p.state_to_command_p50_us, ""),
-            ("state-to-command p99 (us)", |p| p.state_to_command_p99_us, ""),
-            ("command period error p50 (us)", |p| p.period_error_p50_us, ""),
+            ("sensor-to-command max (us)", |p| p.sensor_to_command_max_us, None),
+            ("state-to-command p50 (us)", |p| p.state_to_command_p50_us, None),
+            ("state-to-command p99 (us)", |p| p.state_to_command_p99_us, None),
+            ("command period error p50 (us)", |p| p.period_error_p50_us, None),
             (
                 "command period error p99 (us)",
                 |p| p.period_error_p99_us,
-                "goal <= 100",
+                Some(GOAL_PERIOD_ERROR_P99_US),
             ),
-            ("command period error max (us)", |p| p.period_error_max_us, ""),
-            ("misses per 10^5 ticks", |p| p.misses_per_1e5_ticks, ""),
+            ("command period error max (us)", |p| p.period_error_max_us, None),
+            ("misses per 10^5 ticks", |p| p.misses_per_1e5_ticks, None),
+            (
+                "raw wrenches unanswered within 20 ms",
+                |p| p.unanswered_wrenches as f64,
+                None,
+            ),
             (
                 "robot (sim) period error p99 (us)",
                 |p| p.robot_period_error_p99_us,
-                "",
+                None,
             ),
             (
                 "driver reports with wrench_late",
                 |p| p.wrench_late_reports as f64,
-                "",
+                None,
             ),
-            ("MPC plans per s", |p| p.plans_per_s, ""),
+            ("MPC plans per s", |p| p.plans_per_s, None),
         ];
-        for (name, get, note) in rows {
+        for (name, get, goal) in rows {
+            let note = goal.map_or(String::new(), |g| format!("goal <= {g:.0}"));
             writeln!(
                 f,
                 "  {:<44} {:>12.1} {:>12.1}  {note}",
@@ -294,22 +304,6 @@ fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> CellBenchError 
     }
 }
 
-fn load_average_1m() -> Option<f64> {
-    std::fs::read_to_string("/proc/loadavg")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
-}
-
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
-}
-
 fn us(d: Duration) -> f64 {
     d.as_secs_f64() * 1e6
 }
@@ -320,6 +314,7 @@ fn period_error_us(a: Instant, b: Instant) -> f64 {
 }
 
 /// Everything recorded during a run.
+#[derive(Clone)]
 struct Recorded {
     raw: Vec<Option<Instant>>,
     state: Vec<Option<Instant>>,
@@ -340,17 +335,21 @@ fn phase(rec: &Recorded, range: std::ops::Range<usize>, load: Option<[f64; 2]>) 
     let mut period = Vec::with_capacity(range.len());
     let mut robot_period = Vec::with_capacity(range.len());
     let mut unanswered = 0u64;
+    let mut unanswered_wrenches = 0u64;
     let mut misses = 0u64;
     for k in range.clone() {
         let (raw, state, cmd) = (rec.raw[k], rec.state[k], rec.command[k]);
-        if let (Some(raw), Some(wrench)) = (raw, rec.wrench[k]) {
+        if let Some(raw) = raw {
             // The first command that can have rendered wrench k: stamped k or later, leaving after wrench k
             // reached the router (when the router forwards it to the driver).
-            let answer = (k..(k + 20).min(rec.command.len()))
-                .filter_map(|j| rec.command[j])
-                .find(|c| !rec.wrench_via_router || *c >= wrench);
-            if let Some(c) = answer {
-                latency.push(us(c.saturating_duration_since(raw)));
+            let answer = rec.wrench[k].and_then(|wrench| {
+                (k..(k + 20).min(rec.command.len()))
+                    .filter_map(|j| rec.command[j])
+                    .find(|c| !rec.wrench_via_router || *c >= wrench)
+            });
+            match answer {
+                Some(c) => latency.push(us(c.saturating_duration_since(raw))),
+                None => unanswered_wrenches += 1,
             }
         }
         match (state, cmd) {
@@ -394,18 +393,19 @@ fn phase(rec: &Recorded, range: std::ops::Range<usize>, load: Option<[f64; 2]>) 
         load_average_1m: load,
         ticks,
         latency_samples: latency.len() as u64,
-        sensor_to_command_p50_us: quantile(&latency, 0.5),
-        sensor_to_command_p99_us: quantile(&latency, 0.99),
+        unanswered_wrenches,
+        sensor_to_command_p50_us: quantile(&mut latency, 0.5),
+        sensor_to_command_p99_us: quantile(&mut latency, 0.99),
         sensor_to_command_max_us: latency.last().copied().unwrap_or(0.0),
-        state_to_command_p50_us: quantile(&state_latency, 0.5),
-        state_to_command_p99_us: quantile(&state_latency, 0.99),
-        period_error_p50_us: quantile(&period, 0.5),
-        period_error_p99_us: quantile(&period, 0.99),
+        state_to_command_p50_us: quantile(&mut state_latency, 0.5),
+        state_to_command_p99_us: quantile(&mut state_latency, 0.99),
+        period_error_p50_us: quantile(&mut period, 0.5),
+        period_error_p99_us: quantile(&mut period, 0.99),
         period_error_max_us: period.last().copied().unwrap_or(0.0),
         misses_per_1e5_ticks: misses as f64 * 1e5 / ticks.max(1) as f64,
         unanswered_states: unanswered,
-        robot_period_error_p50_us: quantile(&robot_period, 0.5),
-        robot_period_error_p99_us: quantile(&robot_period, 0.99),
+        robot_period_error_p50_us: quantile(&mut robot_period, 0.5),
+        robot_period_error_p99_us: quantile(&mut robot_period, 0.99),
         wrench_late_reports: wrench_late,
         status_reports: statuses,
         plans_per_s,
@@ -420,14 +420,6 @@ fn work_dir() -> Result<PathBuf, CellBenchError> {
     let dir = std::env::temp_dir().join(format!("comanip-bench-cell-{}-{nanos}", std::process::id()));
     std::fs::create_dir_all(&dir).map_err(io(format!("creating {}", dir.display())))?;
     Ok(dir)
-}
-
-fn free_endpoint() -> Result<String, CellBenchError> {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map_err(io("finding a free port"))?
-        .port();
-    Ok(format!("tcp/127.0.0.1:{port}"))
 }
 
 /// `comanip run SERVICES...` as a child process; `config`, when given, is the TOML of a single service.
@@ -582,7 +574,7 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
             path
         }
     };
-    let endpoint = free_endpoint()?;
+    let endpoint = comanip_bus::bench::free_loopback_endpoint().map_err(io("finding a free port"))?;
     let cell = format!("bench-cell-{}", std::process::id());
     if let Some(p) = options.realtime_priority {
         make_this_thread_realtime(p)?;
@@ -726,21 +718,29 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
         }
         Ok(())
     };
-    wait_for_step(idle.start)?;
-    let idle_load_start = load_average_1m();
-    wait_for_step(burn_at)?;
-    let idle_load_end = load_average_1m();
-    let mut burning = Children(Vec::new());
-    for _ in 0..burners {
-        burning.0.push(
-            spawn_burner(&options.exe, options.phase_s + 5.0)
-                .map_err(io("starting a CPU burner (needs `chrt` and `nice`)"))?,
-        );
+    let load = comanip_bus::bench::load_average_1min;
+    // Until the sim has ended on its own: an error here stops it (and returns only once it has stopped).
+    let measured = (|| {
+        wait_for_step(idle.start)?;
+        let idle_load_start = load();
+        wait_for_step(burn_at)?;
+        let idle_load_end = load();
+        let mut burning = Children(Vec::new());
+        for _ in 0..burners {
+            burning.0.push(
+                spawn_burner(&options.exe, options.phase_s + 5.0)
+                    .map_err(io("starting a CPU burner (needs `chrt` and `nice`)"))?,
+            );
+        }
+        wait_for_step(busy.start)?;
+        Ok::<_, CellBenchError>((idle_load_start, idle_load_end, load(), burning))
+    })();
+    if measured.is_err() {
+        shutdown.trigger();
     }
-    wait_for_step(busy.start)?;
-    let busy_load_start = load_average_1m();
     let sim_result = sim.join().map_err(|_| CellBenchError::Sim("panicked".into()))?;
-    let busy_load_end = load_average_1m();
+    let (idle_load_start, idle_load_end, busy_load_start, burning) = measured?;
+    let busy_load_end = load();
     drop(burning);
     std::thread::sleep(Duration::from_millis(200));
     drop(subs);
@@ -823,7 +823,9 @@ mod tests {
         let p = phase(&rec, 0..n - 1, None);
         assert_eq!(p.ticks, 999);
         assert!((p.sensor_to_command_p50_us - 120.0).abs() < 1e-6, "{p:?}");
-        assert!((p.sensor_to_command_p99_us - 420.0).abs() < 1e-6, "{p:?}");
+        // Nearest rank over 999 samples: the 990th, the first of the ten 1120 us (below).
+        assert!((p.sensor_to_command_p99_us - 1120.0).abs() < 1e-6, "{p:?}");
+        assert_eq!((p.latency_samples, p.unanswered_wrenches), (999, 0));
         // A missing command: wrench k is answered by command k + 1, 1120 us after it was published.
         assert!((p.sensor_to_command_max_us - 1120.0).abs() < 1e-6, "{p:?}");
         assert!((p.state_to_command_p50_us - 110.0).abs() < 1e-6, "{p:?}");
@@ -836,6 +838,26 @@ mod tests {
         );
         // Plans at 20 ms intervals; the phase runs from state 0 (10 us) to state 998: 49 plans in 998 ms.
         assert!((p.plans_per_s - 49.0 / 0.998).abs() < 1e-3, "{p:?}");
+        assert_eq!(p.robot_period_error_p99_us, 0.0);
+        assert_eq!((p.status_reports, p.wrench_late_reports), (0, 0));
+
+        // A command 700 us late makes two intervals miss by 700 us; a compensated wrench that never arrived is
+        // unanswered; statuses in the phase are counted, those with `wrench_late` apart.
+        let mut late = rec.clone();
+        late.command[600] = at(600_000.0 + 120.0 + 700.0);
+        late.wrench[300] = None;
+        late.statuses = [(1.0, false), (2.0, true), (3.0, false), (2000.0, true)]
+            .iter()
+            .map(|&(ms, w)| (t0 + Duration::from_secs_f64(ms * 1e-3), w))
+            .collect();
+        let q = phase(&late, 0..n - 1, None);
+        assert!((q.period_error_max_us - 700.0).abs() < 1e-6, "{q:?}");
+        assert!(
+            (q.misses_per_1e5_ticks - 12.0 * 1e5 / 999.0).abs() < 1e-6,
+            "{q:?}"
+        );
+        assert_eq!((q.latency_samples, q.unanswered_wrenches), (998, 1));
+        assert_eq!((q.status_reports, q.wrench_late_reports), (3, 1));
 
         // Sensing and driver in one process: a command that reaches the router before the wrench it rendered
         // still answers it (the wrench went to the driver inside the process).

@@ -83,13 +83,12 @@ pub struct Summary {
     pub driver_ticks: u64,
     /// Ticks on which a driver limit clipped the command.
     pub limit_hits: u64,
-    /// The driver's loop timing over the run: each field the median over the driver's status windows in which
-    /// it ticked on robot states (not idle, not stopped); `overruns` the run's total.
+    /// The driver's loop timing over the run: each percentile the median over the driver's status windows in
+    /// which it ticked on robot states (not idle, not stopped); `period_max_us` the longest period of those
+    /// windows and `overruns` the run's total.
     pub loop_timing: LoopTiming,
     /// The largest period p99 of those windows, us.
     pub loop_period_p99_worst_us: f64,
-    /// The longest period of the run, us.
-    pub loop_period_max_us: f64,
     /// Status windows the loop timing summarises.
     pub loop_windows: usize,
 }
@@ -303,11 +302,10 @@ impl Monitor {
             };
             s.loop_timing.period_p50_us = median(|t| t.period_p50_us);
             s.loop_timing.period_p99_us = median(|t| t.period_p99_us);
-            s.loop_timing.period_max_us = median(|t| t.period_max_us);
+            s.loop_timing.period_max_us = windows.iter().map(|t| t.period_max_us).fold(0.0, f64::max);
             s.loop_timing.compute_p50_us = median(|t| t.compute_p50_us);
             s.loop_timing.compute_p99_us = median(|t| t.compute_p99_us);
             s.loop_period_p99_worst_us = windows.iter().map(|t| t.period_p99_us).fold(0.0, f64::max);
-            s.loop_period_max_us = windows.iter().map(|t| t.period_max_us).fold(0.0, f64::max);
             s.loop_windows = windows.len();
         }
         s
@@ -390,7 +388,7 @@ impl std::fmt::Display for Summary {
             t.period_p99_us,
             self.loop_windows,
             self.loop_period_p99_worst_us,
-            self.loop_period_max_us,
+            t.period_max_us,
             t.overruns,
             t.compute_p50_us,
             t.compute_p99_us

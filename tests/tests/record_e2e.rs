@@ -4,7 +4,6 @@
 //! executable, in target/release).
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] functions may unwrap too
 
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -39,17 +38,9 @@ fn comanip_binary() -> PathBuf {
     bin
 }
 
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// A bus listening on a fresh port for cell `cell`, and the `-e` endpoint for children.
 fn listening_bus(cell: &str) -> (Bus, String) {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = comanip_bus::bench::free_loopback_endpoint().expect("a free port");
     let args = ConnectArgs {
         listen: vec![endpoint.clone()],
         cfg: vec!["connect/endpoints:[]".into()],

@@ -1,6 +1,5 @@
 //! `comanip bench NAME [--json]`: each benchmark prints a table, or one JSON object whose keys carry units.
 
-use std::net::TcpListener;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -222,14 +221,9 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
     }
 }
 
-fn free_port() -> Result<u16> {
-    Ok(TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
-}
-
 fn bus(connect: &ConnectArgs, samples: usize, json: bool) -> Result<()> {
     let exe = std::env::current_exe()?;
-    let port = free_port()?;
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = bench::free_loopback_endpoint().context("finding a free port")?;
     let mut ours = connect.clone();
     ours.listen = vec![endpoint.clone()];
     ours.connect = vec![];

@@ -4,7 +4,6 @@
 //! doubling rates until it loses messages; the MCAP writer alone is timed without zenoh.
 
 use std::fmt;
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -172,10 +171,7 @@ pub fn process_cpu_time(pid: Option<u32>) -> Option<Duration> {
 
 /// The 1-minute load average, from `/proc/loadavg` (NaN where there is none).
 pub fn loadavg_1min() -> f64 {
-    std::fs::read_to_string("/proc/loadavg")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().and_then(|v| v.parse().ok()))
-        .unwrap_or(f64::NAN)
+    comanip_bus::bench::load_average_1min().unwrap_or(f64::NAN)
 }
 
 fn temp_file(tag: &str) -> PathBuf {
@@ -309,17 +305,11 @@ fn flood_step(
     })
 }
 
-fn free_port() -> Result<u16, Error> {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .map_err(|e| Error::Writer(format!("finding a free port: {e}")))
-}
-
 /// Runs the benchmark, starting the recorder as `exe record` (the `comanip` binary).
 pub fn run(options: &BenchOptions, exe: &Path) -> Result<RecordBench, Error> {
     let loadavg_start = loadavg_1min();
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let endpoint = comanip_bus::bench::free_loopback_endpoint()
+        .map_err(|e| Error::Writer(format!("finding a free port: {e}")))?;
     let args = ConnectArgs {
         listen: vec![endpoint.clone()],
         cfg: vec!["connect/endpoints:[]".into()],
