@@ -27,6 +27,9 @@ pub struct Args {
 }
 
 pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
+    if !(args.wait.is_finite() && (0.0..=3600.0).contains(&args.wait)) {
+        bail!("--wait {} is outside [0, 3600] s", args.wait);
+    }
     let info = streams::find(&args.stream).ok_or_else(|| anyhow!("unknown stream `{}`", args.stream))?;
     let json: serde_json::Value = serde_json::from_str(&args.message).context("the message is not JSON")?;
     let payload = (info.encode_json)(&json).map_err(|e| anyhow!("not a valid {}: {e}", info.type_name()))?;

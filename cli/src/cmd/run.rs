@@ -127,8 +127,12 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
                         shutdown.trigger();
                         result.with_context(|| format!("service {}", service.name()))
                     })
-                    .context("starting a service thread")?;
-                Ok(handle)
+                    .context("starting a service thread");
+                if handle.is_err() {
+                    // The threads already started run until shutdown, and the scope waits for them.
+                    shutdown.trigger();
+                }
+                handle
             })
             .collect::<Result<_>>()?;
         // The first error is returned (and reported once, by main); any later ones are only printed.
@@ -151,11 +155,7 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
 fn run_one(bus: &Bus, service: Service, config: &Option<PathBuf>, shutdown: &Shutdown) -> Result<()> {
     match service {
         Service::Sim => {
-            let config = match config {
-                Some(path) => comanip_sim_node::Config::load(path)
-                    .with_context(|| format!("config {}", path.display()))?,
-                None => comanip_sim_node::Config::default(),
-            };
+            let config = load(config, comanip_sim_node::Config::load)?;
             sim_report(comanip_sim_node::run(bus, &config, shutdown)?)?
         }
         Service::Sensing => {
