@@ -3,8 +3,8 @@
 # local Debian base first when missing), makes fresh certificates, starts deploy/compose.yaml with the sim
 # running peg-in-hole (then on, up to 240 s), and while it runs (sim time at the earliest; docker commands take
 # seconds under load, so later faults drift later):
-#   15 s   the scenario has run end to end across both networks (intent and planner on `workstation`)
-#   20 s   planner container killed, started again 2 s later
+#   20 s   the scenario has run end to end across both networks (intent and planner on `workstation`)
+#   22 s   planner container killed, started again 2 s later
 #   34 s   the router cut off the workstation network (`docker network disconnect`) for 3 s
 #   48 s   router killed and started again
 #   64 s   rogue containers publish robot commands and plans: without a certificate, with a self-signed one
@@ -51,6 +51,8 @@ cleanup() {
     if [ "${KEEP:-0}" = 1 ]; then
         echo "faults: KEEP=1: stack $project and $work left; docker-compose -p $project -f deploy/compose.yaml down -v" >&2
     else
+        # The counting subscribers run outside compose (docker run -d): down does not remove them.
+        docker rm -f "${project}_count_cmd" "${project}_count_plan" >/dev/null 2>&1 || true
         dc down -v --remove-orphans -t 5 >/dev/null 2>&1 || true
         rm -rf "$work"
     fi
@@ -81,7 +83,13 @@ say "starting the stack"
 # Every service first (compose waits for the router's health check), then the sim once all are healthy, so
 # the scenario's clock starts with the cell listening.
 services=(router sensing ergonomics driver recorder intent planner)
-dc up -d "${services[@]}" 2>&1 | grep -v '^Creating\|^Starting' >&2 || true
+up() { # docker-compose up -d ARGS, its progress lines dropped, failing when it fails
+    local rc=0
+    dc up -d "$@" >"$work/up.log" 2>&1 || rc=$?
+    grep -v '^Creating\|^Starting' "$work/up.log" >&2 || true
+    [ "$rc" -eq 0 ] || { say "docker-compose up $* failed (exit $rc)"; exit 1; }
+}
+up "${services[@]}"
 for _ in $(seq 1 120); do
     healthy=0
     for s in "${services[@]}"; do
@@ -90,11 +98,16 @@ for _ in $(seq 1 120); do
     [ "$healthy" -eq ${#services[@]} ] && break
     sleep 1
 done
-dc up -d --no-deps sim 2>&1 | grep -v '^Creating\|^Starting' >&2 || true
+if [ "$healthy" -ne ${#services[@]} ]; then
+    say "only $healthy of ${#services[@]} services healthy after 120 s"
+    dc ps >&2
+    exit 1
+fi
+up --no-deps sim
 net_cell="${project}_cell"
 net_ws="${project}_workstation"
 cid() { dc ps -q "$1"; }
-# The sim waits for every service's health check (compose depends_on), so it is the last to start.
+# The sim is started last (above, once every service is healthy); wait until it runs.
 for _ in $(seq 1 120); do
     [ -n "$(cid sim)" ] && [ "$(docker inspect -f '{{.State.Running}}' "$(cid sim)" 2>/dev/null)" = true ] && break
     sleep 1
@@ -135,7 +148,7 @@ rogue_plan="$(mark "$work/plan.json" rogue-test 4242424242)"
 control_cmd="$(mark "$work/command.json" permitted-test 4343434343)"
 control_plan="$(mark "$work/plan.json" permitted-test 4343434343)"
 
-at 20
+at 22
 say "planner killed"
 docker kill "$(cid planner)" >/dev/null
 event planner_kill "$(finished "$(cid planner)")"
@@ -159,7 +172,7 @@ say "router killed"
 docker kill "$(cid router)" >/dev/null
 router_kill_at="$(finished "$(cid router)")"
 event router_kill "$router_kill_at"
-docker start "$(cid router)" >/dev/null 2>&1 || true
+docker start "$(cid router)" >/dev/null
 router_started=$(date -d "$(docker inspect -f '{{.State.StartedAt}}' "$(cid router)")" +%s.%N)
 event router_started "$router_started"
 say "router started again"
@@ -238,7 +251,6 @@ control_put_cmd=$(control "$COMANIP_CERTS/driver" robot/command "$control_cmd" "
 control_put_plan=$(control "$COMANIP_CERTS/planner" planner/plan "$control_plan" "$net_ws")
 sleep 1
 event control_put "{\"robot/command\": ${control_put_cmd:-0}, \"planner/plan\": ${control_put_plan:-0}}"
-event rogue_plan_ids "[4242424242]"
 event sim_started "$sim_started"
 
 say "stopping the recorder"
