@@ -161,6 +161,13 @@ impl Config {
             });
         }
         self.mpc.validate()?;
+        if self.mpc.solver.hessian != comanip_mpc::HessianKind::GaussNewton {
+            return Err(ConfigError::Invalid {
+                key: "mpc.solver.hessian".into(),
+                value: "exact".into(),
+                range: "gauss_newton (the exact Hessian is an offline reference: it allocates per solve)",
+            });
+        }
         let v = self.period_s;
         check("period_s", v, (0.0..=1.0).contains(&v), "in [0, 1] s")?;
         let n = self.valid_for_steps;
@@ -172,7 +179,13 @@ impl Config {
             "in 1..=100, with valid_for_steps * mpc.dt <= 60 s",
         )?;
         if let Some(v) = self.valid_for_s {
-            check("valid_for_s", v, v > 0.0 && v <= 60.0, "in (0, 60] s")?;
+            // Shorter than the period between solves, every plan would expire before the next one came.
+            check(
+                "valid_for_s",
+                v,
+                v > 0.0 && v <= 60.0 && v > self.period_s,
+                "in (0, 60] s and longer than period_s",
+            )?;
         }
         for (i, &v) in self.rotational_mass.iter().enumerate() {
             check(
@@ -252,7 +265,14 @@ mod tests {
         let e = Config::from_toml_str("[mpc]\ndim = 6").unwrap_err();
         assert!(e.to_string().contains("mpc.dim"), "{e}");
         let e = Config::from_toml_str("valid_for_s = 0.0").unwrap_err();
-        assert_eq!(e.to_string(), "planner.valid_for_s = 0: must be in (0, 60] s");
+        assert_eq!(
+            e.to_string(),
+            "planner.valid_for_s = 0: must be in (0, 60] s and longer than period_s"
+        );
+        let e = Config::from_toml_str("period_s = 0.05\nvalid_for_s = 0.04").unwrap_err();
+        assert!(e.to_string().contains("valid_for_s"), "{e}");
+        let e = Config::from_toml_str("[mpc.solver]\nhessian = \"exact\"").unwrap_err();
+        assert!(e.to_string().contains("mpc.solver.hessian"), "{e}");
     }
 
     #[test]
