@@ -193,12 +193,15 @@ fn a_reader_racing_a_writer_never_sees_half_a_file() {
             })
             .collect();
         let reader = scope.spawn(|| {
+            // At least one load, however the threads are scheduled.
             let mut loads = 0;
-            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            loop {
                 ModelSet::load(&path).unwrap();
                 loads += 1;
+                if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    break loads;
+                }
             }
-            loads
         });
         for w in writers {
             w.join().unwrap();

@@ -120,7 +120,7 @@ pub struct QpSolution {
     pub z_lower: Vec<f64>,
     /// Upper-bound multipliers.
     pub z_upper: Vec<f64>,
-    /// Interior-point iterations.
+    /// Factorisations of the solve: the active-set method's, plus the interior point's iterations when it ran.
     pub iterations: usize,
     /// Status.
     pub status: QpStatus,
@@ -247,10 +247,16 @@ impl DenseIpm {
     /// interior point's 6-10. It returns only a point that meets the KKT conditions; if it does not settle
     /// within [`Self::active_set_iterations`] factorisations, the interior point solves the QP as before.
     pub fn solve(&mut self, qp: &DenseQp, sol: &mut QpSolution) {
-        if self.active_valid && self.active_set_iterations > 0 && self.solve_active_set(qp, sol) {
-            return;
+        // Factorisations of an active-set attempt that did not settle, counted in the solve's iterations.
+        let mut tried = 0;
+        if self.active_valid && self.active_set_iterations > 0 {
+            match self.solve_active_set(qp, sol) {
+                Ok(()) => return,
+                Err(factorisations) => tried = factorisations,
+            }
         }
         self.solve_ipm(qp, sol);
+        sol.iterations += tried;
         // Record the active set: a bound or row is active where its multiplier exceeds its slack, a soft row
         // violated where its slack variable exceeds the slack variable's multiplier.
         self.active_valid = sol.status == QpStatus::Solved;
@@ -281,11 +287,11 @@ impl DenseIpm {
         }
     }
 
-    /// The primal-dual active-set method for the QP from `self.active` and `self.row_state`. Returns true
-    /// (and fills `sol`) when an active set is consistent: the free variables' Newton solution lies within
+    /// The primal-dual active-set method for the QP from `self.active` and `self.row_state`. Returns `Ok`
+    /// (and fills `sol`) when an active set is consistent, else the factorisations it spent: the free variables' Newton solution lies within
     /// their bounds and satisfies the inactive rows, every active bound's multiplier has the right sign, and
     /// every active row's multiplier lies in `[0, penalty]` (`[0, inf)` for a hard row).
-    fn solve_active_set(&mut self, qp: &DenseQp, sol: &mut QpSolution) -> bool {
+    fn solve_active_set(&mut self, qp: &DenseQp, sol: &mut QpSolution) -> Result<(), usize> {
         let (n, m, ld, m_ld) = (qp.n, qp.m, qp.ld, self.m_ld);
         for it in 0..self.active_set_iterations {
             let x = &mut sol.x;
@@ -330,7 +336,7 @@ impl DenseIpm {
                 }
             }
             if !self.factor.factor(&mut self.kkt, nf, ld) {
-                return false;
+                return Err(it + 1);
             }
             self.factor.solve(&self.kkt, nf, ld, &mut self.rhs);
             if ne > 0 {
@@ -367,7 +373,7 @@ impl DenseIpm {
                     }
                 }
                 if !self.schur_factor.factor(&mut self.schur, ne, m_ld) {
-                    return false;
+                    return Err(it + 1);
                 }
                 self.schur_factor
                     .solve(&self.schur, ne, m_ld, &mut self.schur_rhs);
@@ -409,7 +415,7 @@ impl DenseIpm {
                         // The equality must hold: a dependent set of active rows cannot be solved for.
                         // (NaN-safe: a non-finite residual fails it too.)
                         if r.is_nan() || r.abs() > 1e-9 * (1.0 + scale) {
-                            return false;
+                            return Err(it + 1);
                         }
                         if l < 0.0 {
                             ROW_INACTIVE
@@ -470,15 +476,15 @@ impl DenseIpm {
                 }
             }
             if !finite {
-                return false;
+                return Err(it + 1);
             }
             if !changed {
                 sol.iterations = it + 1;
                 sol.status = QpStatus::Solved;
-                return true;
+                return Ok(());
             }
         }
-        false
+        Err(self.active_set_iterations)
     }
 
     fn solve_ipm(&mut self, qp: &DenseQp, sol: &mut QpSolution) {

@@ -144,7 +144,8 @@ fn sigmoid(t: f64) -> f64 {
 
 impl MeanFunction {
     /// Value `m(x)` and its derivative along its input: `(m, k, dm/dx_k)` (eq. 3). For `Zero`, `k = 0`
-    /// and the derivative is 0. The second derivative is 0 almost everywhere (the kink's Dirac is dropped).
+    /// and the derivative is 0. For the exact hinge the second derivative is 0 almost everywhere (the kink's
+    /// Dirac is dropped); a smoothed hinge has one, from [`Self::eval2`].
     /// An `x` too short for the hinge's input gives NaN.
     #[inline]
     pub fn eval(&self, x: &[f64]) -> (f64, usize, f64) {

@@ -327,7 +327,14 @@ impl ModelSet {
             WRITES.fetch_add(1, Ordering::Relaxed)
         ));
         let tmp = path.with_file_name(tmp_name);
-        std::fs::write(&tmp, text)
+        // Flushed to disk before the rename, so a crash cannot leave the new name on an empty file.
+        let write = |tmp: &Path| -> std::io::Result<()> {
+            use std::io::Write;
+            let mut file = std::fs::File::create(tmp)?;
+            file.write_all(text.as_bytes())?;
+            file.sync_all()
+        };
+        write(&tmp)
             .and_then(|()| std::fs::rename(&tmp, path))
             .map_err(|e| {
                 std::fs::remove_file(&tmp).ok();

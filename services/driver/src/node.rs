@@ -104,7 +104,7 @@ impl<T: Copy> Mailbox<T> {
 
 /// The driver thread's status reports waiting for the status thread, oldest first, in fixed storage: up to `N`,
 /// so no change of mode is lost to a later one while the status thread sleeps. When it is full (the status
-/// thread far behind), a new report replaces the oldest, which is counted.
+/// thread far behind), a new report replaces the oldest.
 struct ReportQueue<T, const N: usize> {
     ring: Mutex<Ring<T, N>>,
     ready: Condvar,
@@ -115,7 +115,6 @@ struct Ring<T, const N: usize> {
     items: [Option<T>; N],
     head: usize,
     len: usize,
-    overwritten: u64,
 }
 
 impl<T, const N: usize> Ring<T, N> {
@@ -124,7 +123,6 @@ impl<T, const N: usize> Ring<T, N> {
         if self.len == N {
             self.head = (self.head + 1) % N;
             self.len -= 1;
-            self.overwritten += 1;
         }
         let tail = (self.head + self.len) % N;
         self.items[tail] = Some(value);
@@ -142,7 +140,6 @@ impl<T: Copy, const N: usize> ReportQueue<T, N> {
                 items: [None; N],
                 head: 0,
                 len: 0,
-                overwritten: 0,
             }),
             ready: Condvar::new(),
         }
@@ -180,12 +177,6 @@ impl<T: Copy, const N: usize> ReportQueue<T, N> {
         ring.head = (head + 1) % N;
         ring.len -= 1;
         ring.items[head].take()
-    }
-
-    /// Reports replaced before the status thread took them.
-    #[cfg(test)]
-    fn overwritten(&self) -> u64 {
-        lock(&self.ring).overwritten
     }
 }
 
@@ -531,16 +522,14 @@ mod tests {
         assert_eq!(queue.take_within(Duration::ZERO), Some(1));
         assert_eq!(queue.take_within(Duration::ZERO), Some(2));
         assert_eq!(queue.take_within(Duration::from_millis(1)), None);
-        assert_eq!(queue.overwritten(), 0);
     }
 
     #[test]
-    fn a_full_queue_replaces_its_oldest_report_and_counts_it() {
+    fn a_full_queue_replaces_its_oldest_report() {
         let queue = ReportQueue::<u32, 3>::new();
         for v in 1..=5 {
             queue.post(v);
         }
-        assert_eq!(queue.overwritten(), 2);
         let taken: Vec<_> = std::iter::from_fn(|| queue.take_within(Duration::ZERO)).collect();
         assert_eq!(taken, [3, 4, 5]);
         // It wraps around and keeps working after being drained.

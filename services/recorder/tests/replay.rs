@@ -50,7 +50,7 @@ fn host_stalls(done: &AtomicBool) -> Vec<(u64, u64)> {
         let before = wall_clock_ns();
         std::thread::sleep(Duration::from_micros(250));
         let after = wall_clock_ns();
-        if after - before > 1_000_000 {
+        if after.saturating_sub(before) > 1_000_000 {
             stalls.push((before, after));
         }
     }
