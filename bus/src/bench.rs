@@ -12,11 +12,29 @@
 //! Two comparison rows for 64 B: [`Wait::Wakeup`] stops the clock when the blocked pinging thread has woken
 //! (the method of earlier reports: the wake-up is counted), [`Wait::BusyPoll`] polls the channel for
 //! [`SPIN`] (yielding between polls) before blocking, as `z_ping`-style benchmarks keep their thread hot.
-//! On this 2-core VM with other load, polling took the core from zenoh's receive threads and, in three of
-//! four runs, lengthened the tail (p99 0.13-2.9 ms against 51-126 us blocking), so it is not the reported
-//! method.
+//!
+//! Two more references, measured in the same run with the rows interleaved ([`interleaved_round_trips`]) so
+//! that every row sees the same machine state: the same round trip over zenoh's low-latency unicast transport
+//! ([`LOWLATENCY_CFG`], a second session pair: it has no QoS priorities, so comanip does not use it by
+//! default), and the machine's floor, a raw UDP datagram out and back between the same two processes
+//! ([`UdpPinger`] against [`serve_udp_echo`]) with as many thread wake-ups as the zenoh round trip.
+//!
+//! What they showed on the 2-core VM (5000 / 3000 samples per row, one run each, 2026-12-16; us, 64 B):
+//!
+//! | setting | zenoh p50 / p99 idle | busy | low-latency busy | UDP floor busy |
+//! |---|---|---|---|---|
+//! | default (tcp) | 111 / 159 | 105 / 3083 | 86 / 2353 | 14 / 34 |
+//! | `--link unixsock` | 102 / 157 | 120 / 1121 | 82 / 145 | 14 / 31 |
+//! | `--link udp` | 126 / 184 | 110 / 169 | 96 / 156 | 14 / 30 |
+//! | `chrt -f 10` (SCHED_FIFO; burners normal) | 132 / 177 | 136 / 180 | 112 / 145 | 28 / 45 |
+//! | `taskset -c 1` (all on one core, burners too) | 98 / 138 | 101 / 135 | 93 / 134 | 15 / 32 |
+//!
+//! So the millisecond tail under load is scheduling (zenoh's several threads against the burners across
+//! cores): it goes with real-time priority or one core. The median is zenoh's own cost per round trip on this
+//! VM, 85-135 us on every link, 6-10 times the raw socket's, even with every thread on one core.
 
 use std::fmt;
+use std::net::{Ipv4Addr, SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use comanip_protocol::msgs::{ImpedancePlan, ImpedanceStep, PlannedTrajectory};
@@ -110,9 +128,50 @@ pub struct BusReport {
     pub roundtrip_spin_us: f64,
     /// Round trips measured per figure.
     pub roundtrip_samples: usize,
-    /// Pings lost over all runs.
+    /// Pings lost over all runs of the default transport.
     pub lost: usize,
+    /// Round trip of a 64-byte payload with idle CPUs over zenoh's low-latency unicast transport
+    /// ([`LOWLATENCY_CFG`] at both ends): median, us.
+    pub roundtrip_64b_idle_lowlatency_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub roundtrip_64b_idle_lowlatency_p99_us: f64,
+    /// The same for a plan-sized payload: median, us.
+    pub roundtrip_plan_idle_lowlatency_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub roundtrip_plan_idle_lowlatency_p99_us: f64,
+    /// Round trip of a 64-byte payload with busy CPUs over the low-latency transport: median, us.
+    pub roundtrip_64b_busy_lowlatency_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub roundtrip_64b_busy_lowlatency_p99_us: f64,
+    /// The same for a plan-sized payload: median, us.
+    pub roundtrip_plan_busy_lowlatency_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub roundtrip_plan_busy_lowlatency_p99_us: f64,
+    /// Pings lost over all runs of the low-latency transport.
+    pub lowlatency_lost: usize,
+    /// The machine's floor: a raw UDP round trip of 64 bytes between the same two processes
+    /// ([`UdpPinger`] against [`serve_udp_echo`]) with idle CPUs: median, us.
+    pub floor_udp_64b_idle_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub floor_udp_64b_idle_p99_us: f64,
+    /// The same with busy CPUs: median, us.
+    pub floor_udp_64b_busy_p50_us: f64,
+    /// ... 99th percentile, us.
+    pub floor_udp_64b_busy_p99_us: f64,
+    /// Datagrams lost (no echo within a second) over both UDP runs.
+    pub floor_udp_lost: usize,
+    /// `roundtrip_64b_idle_p50_us` over `floor_udp_64b_idle_p50_us` (dimensionless).
+    pub zenoh_over_floor_64b_idle_p50: f64,
+    /// `roundtrip_64b_busy_p50_us` over `floor_udp_64b_busy_p50_us` (dimensionless).
+    pub zenoh_over_floor_64b_busy_p50: f64,
+    /// `roundtrip_64b_idle_lowlatency_p50_us` over `floor_udp_64b_idle_p50_us` (dimensionless).
+    pub zenoh_over_floor_64b_idle_lowlatency_p50: f64,
+    /// `roundtrip_64b_busy_lowlatency_p50_us` over `floor_udp_64b_busy_p50_us` (dimensionless).
+    pub zenoh_over_floor_64b_busy_lowlatency_p50: f64,
 }
+
+/// A row of the round-trip table: its name, then p50 and p99 of the default and the low-latency transport.
+type Row<'a> = (&'a str, (f64, f64), (f64, f64));
 
 impl fmt::Display for BusReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -123,57 +182,130 @@ impl fmt::Display for BusReport {
         )?;
         writeln!(
             f,
-            "round trip between two processes on loopback, {} samples each (us; timed to the pong's callback; \
-             polling: {:.0} us before blocking; wake-up: timed when the pinger has woken):",
+            "round trip between two processes on loopback, {} samples each, rows interleaved (us; zenoh timed to \
+             the pong's callback, UDP to the pinger's return from recv; polling: {:.0} us before blocking; \
+             wake-up: timed when the pinger has woken):",
             self.roundtrip_samples, self.roundtrip_spin_us
         )?;
-        writeln!(f, "{:<22} {:>10} {:>10}", "payload / CPUs", "p50", "p99")?;
-        let rows = [
+        writeln!(
+            f,
+            "{:<42} {:>21} {:>21}",
+            "", "zenoh default", "zenoh low-latency"
+        )?;
+        writeln!(
+            f,
+            "{:<42} {:>10} {:>10} {:>10} {:>10}",
+            "payload / CPUs", "p50", "p99", "p50", "p99"
+        )?;
+        let plan_idle = format!("plan {} B, idle", self.plan_payload_bytes);
+        let plan_busy = format!("plan {} B, busy", self.plan_payload_bytes);
+        let none = (f64::NAN, f64::NAN);
+        let rows: [Row<'_>; 10] = [
             (
                 "64 B, idle",
-                self.roundtrip_64b_idle_p50_us,
-                self.roundtrip_64b_idle_p99_us,
+                (self.roundtrip_64b_idle_p50_us, self.roundtrip_64b_idle_p99_us),
+                (
+                    self.roundtrip_64b_idle_lowlatency_p50_us,
+                    self.roundtrip_64b_idle_lowlatency_p99_us,
+                ),
             ),
             (
-                &*format!("plan {} B, idle", self.plan_payload_bytes),
-                self.roundtrip_plan_idle_p50_us,
-                self.roundtrip_plan_idle_p99_us,
+                &plan_idle,
+                (self.roundtrip_plan_idle_p50_us, self.roundtrip_plan_idle_p99_us),
+                (
+                    self.roundtrip_plan_idle_lowlatency_p50_us,
+                    self.roundtrip_plan_idle_lowlatency_p99_us,
+                ),
             ),
             (
                 "64 B, busy",
-                self.roundtrip_64b_busy_p50_us,
-                self.roundtrip_64b_busy_p99_us,
+                (self.roundtrip_64b_busy_p50_us, self.roundtrip_64b_busy_p99_us),
+                (
+                    self.roundtrip_64b_busy_lowlatency_p50_us,
+                    self.roundtrip_64b_busy_lowlatency_p99_us,
+                ),
             ),
             (
-                &*format!("plan {} B, busy", self.plan_payload_bytes),
-                self.roundtrip_plan_busy_p50_us,
-                self.roundtrip_plan_busy_p99_us,
+                &plan_busy,
+                (self.roundtrip_plan_busy_p50_us, self.roundtrip_plan_busy_p99_us),
+                (
+                    self.roundtrip_plan_busy_lowlatency_p50_us,
+                    self.roundtrip_plan_busy_lowlatency_p99_us,
+                ),
             ),
             (
                 "64 B, idle, polling",
-                self.roundtrip_64b_idle_polling_p50_us,
-                self.roundtrip_64b_idle_polling_p99_us,
+                (
+                    self.roundtrip_64b_idle_polling_p50_us,
+                    self.roundtrip_64b_idle_polling_p99_us,
+                ),
+                none,
             ),
             (
                 "64 B, busy, polling",
-                self.roundtrip_64b_busy_polling_p50_us,
-                self.roundtrip_64b_busy_polling_p99_us,
+                (
+                    self.roundtrip_64b_busy_polling_p50_us,
+                    self.roundtrip_64b_busy_polling_p99_us,
+                ),
+                none,
             ),
             (
                 "64 B, idle, wake-up",
-                self.roundtrip_64b_idle_wakeup_p50_us,
-                self.roundtrip_64b_idle_wakeup_p99_us,
+                (
+                    self.roundtrip_64b_idle_wakeup_p50_us,
+                    self.roundtrip_64b_idle_wakeup_p99_us,
+                ),
+                none,
             ),
             (
                 "64 B, busy, wake-up",
-                self.roundtrip_64b_busy_wakeup_p50_us,
-                self.roundtrip_64b_busy_wakeup_p99_us,
+                (
+                    self.roundtrip_64b_busy_wakeup_p50_us,
+                    self.roundtrip_64b_busy_wakeup_p99_us,
+                ),
+                none,
+            ),
+            (
+                "raw UDP (the machine's floor), 64 B, idle",
+                (self.floor_udp_64b_idle_p50_us, self.floor_udp_64b_idle_p99_us),
+                none,
+            ),
+            (
+                "raw UDP (the machine's floor), 64 B, busy",
+                (self.floor_udp_64b_busy_p50_us, self.floor_udp_64b_busy_p99_us),
+                none,
             ),
         ];
-        for (name, p50, p99) in rows {
-            writeln!(f, "{name:<22} {p50:>10.1} {p99:>10.1}")?;
+        let cell = |x: f64| {
+            if x.is_nan() {
+                format!("{:>10}", "-")
+            } else {
+                format!("{x:>10.1}")
+            }
+        };
+        for (name, (p50, p99), (ll50, ll99)) in rows {
+            writeln!(
+                f,
+                "{name:<42} {} {} {} {}",
+                cell(p50),
+                cell(p99),
+                cell(ll50),
+                cell(ll99)
+            )?;
         }
-        write!(f, "lost pings: {}", self.lost)
+        writeln!(
+            f,
+            "zenoh 64 B p50 over the UDP floor's: idle {:.1}x (low-latency {:.1}x), busy {:.1}x (low-latency {:.1}x)",
+            self.zenoh_over_floor_64b_idle_p50,
+            self.zenoh_over_floor_64b_idle_lowlatency_p50,
+            self.zenoh_over_floor_64b_busy_p50,
+            self.zenoh_over_floor_64b_busy_lowlatency_p50
+        )?;
+        write!(
+            f,
+            "lost pings: {} (low-latency {}, UDP {})",
+            self.lost, self.lowlatency_lost, self.floor_udp_lost
+        )
     }
 }
 
@@ -289,7 +421,21 @@ pub fn wait_for_pong(bus: &Bus, timeout: Duration) -> Result<bool, BusError> {
     Ok(false)
 }
 
-struct Pinger {
+/// The `--cfg KEY:VALUE` overrides that select zenoh's low-latency unicast transport (no QoS priorities, which it
+/// does not support); both ends of a link must carry them.
+pub const LOWLATENCY_CFG: [&str; 2] = [
+    "transport/unicast/lowlatency:true",
+    "transport/unicast/qos/enabled:false",
+];
+
+/// How long a ping waits for its pong before it counts as lost.
+pub const PING_TIMEOUT: Duration = Duration::from_secs(1);
+
+/// Pings each row of [`interleaved_round_trips`] sends before moving to the next row.
+pub const CHUNK: usize = 250;
+
+/// The pinging end of a round trip over the bus: publishes pings and receives the pongs of a [`serve_pong`].
+pub struct Pinger {
     ping: RawPublisher,
     /// Pongs with the instant their callback started.
     pongs: flume::Receiver<(Instant, Vec<u8>)>,
@@ -297,7 +443,8 @@ struct Pinger {
 }
 
 impl Pinger {
-    fn new(bus: &Bus) -> Result<Self, BusError> {
+    /// Declares the ping publisher and the pong subscriber on `bus`.
+    pub fn new(bus: &Bus) -> Result<Self, BusError> {
         let key = bench_key(bus, "ping");
         let ping = RawPublisher::new(declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?, key);
         let (tx, pongs) = flume::bounded(1024);
@@ -313,8 +460,8 @@ impl Pinger {
     }
 
     /// One ping; the time from before the `put` to the start of the matching pong's callback (or, with
-    /// [`Wait::Wakeup`], to the pinging thread's return from the channel).
-    fn round_trip(&self, payload: &[u8], timeout: Duration, wait: Wait) -> Option<Duration> {
+    /// [`Wait::Wakeup`], to the pinging thread's return from the channel). None when no pong came in `timeout`.
+    pub fn round_trip(&self, payload: &[u8], timeout: Duration, wait: Wait) -> Option<Duration> {
         while self.pongs.try_recv().is_ok() {}
         let start = Instant::now();
         self.ping.put(payload).ok()?;
@@ -348,32 +495,118 @@ impl Pinger {
     }
 }
 
-/// `samples` round trips of a `payload_bytes` payload (at least 8) against a running [`serve_pong`], the
-/// pinging thread waiting as `wait` says.
-pub fn round_trips(
-    bus: &Bus,
-    payload_bytes: usize,
-    samples: usize,
-    wait: Wait,
-) -> Result<RoundTrip, BusError> {
-    let pinger = Pinger::new(bus)?;
-    let mut payload = vec![0xa5u8; payload_bytes.max(8)];
-    let mut times = Vec::with_capacity(samples);
-    let mut lost = 0;
-    for i in 0..samples + samples / 10 {
-        payload[..8].copy_from_slice(&(i as u64).to_le_bytes());
-        match pinger.round_trip(&payload, Duration::from_secs(1), wait) {
-            // The first tenth warms up caches and routes and is not counted.
-            Some(t) if i >= samples / 10 => times.push(t.as_secs_f64() * 1e6),
-            Some(_) => {}
-            None => lost += 1,
+/// Binds a UDP socket on 127.0.0.1 (a port the OS picks) and echoes every datagram to its sender from a thread
+/// of its own blocked in `recv_from`, for as long as the process runs; returns the socket's address. The
+/// machine's floor for [`UdpPinger`].
+pub fn serve_udp_echo() -> std::io::Result<SocketAddr> {
+    let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0))?;
+    let address = socket.local_addr()?;
+    std::thread::Builder::new()
+        .name("udp-echo".into())
+        .spawn(move || {
+            let mut buffer = vec![0u8; 65_536];
+            loop {
+                match socket.recv_from(&mut buffer) {
+                    Ok((n, from)) => {
+                        let _ = socket.send_to(&buffer[..n], from);
+                    }
+                    // Nothing here is expected to fail; do not spin if something does.
+                    Err(_) => std::thread::sleep(Duration::from_millis(1)),
+                }
+            }
+        })?;
+    Ok(address)
+}
+
+/// The pinging end of a raw UDP round trip against a [`serve_udp_echo`]: no middleware, one socket each side.
+pub struct UdpPinger {
+    socket: UdpSocket,
+}
+
+impl UdpPinger {
+    /// A socket on 127.0.0.1 connected to the echo at `echo`.
+    pub fn new(echo: SocketAddr) -> std::io::Result<Self> {
+        let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0))?;
+        socket.connect(echo)?;
+        Ok(Self { socket })
+    }
+
+    /// One datagram out and back: the time from before the `send` to the pinging thread's return from the
+    /// blocking `recv` of the matching echo (as many thread wake-ups as a zenoh [`Wait::Block`] round trip: the
+    /// echo thread's and this one's). None when none came in `timeout`.
+    pub fn round_trip(&self, payload: &[u8], timeout: Duration) -> Option<Duration> {
+        let mut buffer = vec![0u8; payload.len() + 1];
+        self.socket.set_read_timeout(Some(timeout)).ok()?;
+        let start = Instant::now();
+        self.socket.send(payload).ok()?;
+        loop {
+            let n = self.socket.recv(&mut buffer).ok()?;
+            let elapsed = start.elapsed();
+            if n == payload.len() && buffer[..8] == payload[..8] {
+                return Some(elapsed);
+            }
+            // An echo of an earlier ping that timed out: wait on for this one, within the timeout.
+            let left = timeout.checked_sub(elapsed).filter(|d| !d.is_zero())?;
+            self.socket.set_read_timeout(Some(left)).ok()?;
         }
     }
-    Ok(RoundTrip {
-        payload_bytes: payload.len(),
-        samples: times.len(),
-        p50_us: quantile(&mut times, 0.5),
-        p99_us: quantile(&mut times, 0.99),
-        lost,
-    })
+}
+
+/// What one row of [`interleaved_round_trips`] pings.
+#[derive(Clone, Copy)]
+pub enum Probe<'a> {
+    /// A zenoh session's [`Pinger`], waiting as the [`Wait`] says.
+    Zenoh(&'a Pinger, Wait),
+    /// Raw UDP.
+    Udp(&'a UdpPinger),
+}
+
+impl Probe<'_> {
+    fn round_trip(&self, payload: &[u8]) -> Option<Duration> {
+        match self {
+            Probe::Zenoh(pinger, wait) => pinger.round_trip(payload, PING_TIMEOUT, *wait),
+            Probe::Udp(pinger) => pinger.round_trip(payload, PING_TIMEOUT),
+        }
+    }
+}
+
+/// `samples` round trips of each `(probe, payload_bytes)` row (payloads at least 8 bytes), the rows taking
+/// turns [`CHUNK`] pings at a time so that all of them see the same machine state. Each row first sends a tenth
+/// more pings that warm up caches and routes and are not counted; pings follow each other without a pause.
+pub fn interleaved_round_trips(rows: &[(Probe<'_>, usize)], samples: usize) -> Vec<RoundTrip> {
+    let warmup = samples / 10;
+    let total = samples + warmup;
+    let mut payloads: Vec<Vec<u8>> = rows.iter().map(|&(_, n)| vec![0xa5u8; n.max(8)]).collect();
+    let mut times: Vec<Vec<f64>> = rows.iter().map(|_| Vec::with_capacity(samples)).collect();
+    let mut lost = vec![0; rows.len()];
+    // Unique over all rows, so that a late pong of one row never matches another's ping.
+    let mut sequence = 0u64;
+    let mut done = 0;
+    while done < total {
+        let n = CHUNK.min(total - done);
+        for (r, (probe, _)) in rows.iter().enumerate() {
+            for i in done..done + n {
+                sequence += 1;
+                payloads[r][..8].copy_from_slice(&sequence.to_le_bytes());
+                match probe.round_trip(&payloads[r]) {
+                    Some(t) if i >= warmup => times[r].push(t.as_secs_f64() * 1e6),
+                    Some(_) => {}
+                    None => lost[r] += 1,
+                }
+            }
+        }
+        done += n;
+    }
+    payloads
+        .iter()
+        .zip(&mut times)
+        .zip(lost)
+        .map(|((payload, times), lost)| RoundTrip {
+            payload_bytes: payload.len(),
+            samples: times.len(),
+            p50_us: quantile(times, 0.5),
+            p99_us: quantile(times, 0.99),
+            lost,
+        })
+        .collect()
 }

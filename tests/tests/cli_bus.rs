@@ -1,5 +1,5 @@
 //! `comanip echo` prints what another process published; `comanip services` shows a service's liveliness and
-//! stops showing it when the process is killed.
+//! stops showing it when the process is killed; `comanip bench bus --json` reports every figure.
 #![allow(clippy::unwrap_used)] // test helpers outside #[test] functions may unwrap too
 
 use std::io::{BufRead, BufReader};
@@ -150,4 +150,62 @@ fn two_services_share_one_process() {
         assert!(err.contains(says), "{config}: {err}");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `comanip bench bus --json`: every figure the issue names (encode/decode, round trips of 64 B and plan-sized
+/// payloads idle and busy), the low-latency transport's and the raw UDP floor's rows, each finite and ordered
+/// (p50 <= p99), few pings lost. No timing goal is asserted: that is the benchmark's report, not a test.
+#[test]
+fn bench_bus_reports_every_figure_with_the_floor() {
+    let out = std::process::Command::new(comanip_tests::comanip_bin())
+        .args(["--cell", "benchbus", "bench", "bus", "--samples", "400", "--json"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "comanip bench bus failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    eprintln!("bench bus: {text}");
+    let report: serde_json::Value = serde_json::from_str(text.trim()).expect("one JSON object");
+    let f = |key: &str| {
+        report[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no number `{key}` in {report}"))
+    };
+    assert!(f("encode_wrench_ns") > 0.0 && f("decode_wrench_ns") > 0.0);
+    assert!(f("plan_payload_bytes") > 1000.0);
+    assert_eq!(f("roundtrip_samples"), 400.0);
+    for payload in ["64b", "plan"] {
+        for cpus in ["idle", "busy"] {
+            for transport in ["", "_lowlatency"] {
+                let p50 = f(&format!("roundtrip_{payload}_{cpus}{transport}_p50_us"));
+                let p99 = f(&format!("roundtrip_{payload}_{cpus}{transport}_p99_us"));
+                assert!(
+                    p50 > 0.0 && p50 <= p99 && p99 < 1e6,
+                    "{payload} {cpus}{transport}: {p50} {p99}"
+                );
+            }
+        }
+    }
+    for cpus in ["idle", "busy"] {
+        let p50 = f(&format!("floor_udp_64b_{cpus}_p50_us"));
+        let p99 = f(&format!("floor_udp_64b_{cpus}_p99_us"));
+        assert!(
+            p50 > 0.0 && p50 <= p99 && p99 < 1e6,
+            "UDP floor {cpus}: {p50} {p99}"
+        );
+        let ratio = f(&format!("zenoh_over_floor_64b_{cpus}_p50"));
+        let expected = f(&format!("roundtrip_64b_{cpus}_p50_us")) / p50;
+        assert!(
+            (ratio - expected).abs() <= 1e-9 * expected,
+            "{cpus}: {ratio} against {expected}"
+        );
+    }
+    // Loopback loses nothing in a healthy run; a lost ping is a timeout of a second, so allow a stray one.
+    for lost in ["lost", "lowlatency_lost", "floor_udp_lost"] {
+        assert!(f(lost) <= 2.0, "{lost}: {}", f(lost));
+    }
 }

@@ -34,6 +34,10 @@ enum Which {
         /// Round trips per figure.
         #[arg(long, default_value_t = 5000)]
         samples: usize,
+        /// The zenoh link between the two processes: `tcp` (the cell's default), `udp` or `unixsock`
+        /// (`unixsock-stream`).
+        #[arg(long, default_value = "tcp", value_parser = ["tcp", "udp", "unixsock"])]
+        link: String,
     },
     /// GP prediction (mean, variance, gradients, Hessian) at M = 25..200 and hyperparameter fit time.
     Gp {
@@ -108,7 +112,7 @@ enum Which {
         #[arg(long, value_name = "PRIORITY")]
         realtime: Option<u8>,
     },
-    /// (internal) The second process of `bench bus`: answers pings.
+    /// (internal) The second process of `bench bus`: answers pings over zenoh and echoes UDP.
     #[command(hide = true)]
     BusPong,
     /// (internal) Keeps a CPU busy at the lowest priority for the given seconds.
@@ -121,7 +125,7 @@ enum Which {
 
 pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
     match args.which {
-        Which::Bus { samples } => bus(connect, samples, args.json),
+        Which::Bus { samples, link } => bus(connect, samples, &link, args.json),
         Which::Gp { queries, fits } => {
             let settings = comanip_models::GpBenchSettings {
                 queries,
@@ -206,6 +210,9 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
         Which::BusPong => {
             let bus = Bus::open(connect)?;
             let _pong = bench::serve_pong(&bus)?;
+            let udp = bench::serve_udp_echo().context("starting the UDP echo")?;
+            // The pinging process reads this line to find the echo.
+            println!("udp-echo {udp}");
             super::park_forever()
         }
         Which::Burn { seconds } => {
@@ -221,38 +228,147 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
     }
 }
 
-fn bus(connect: &ConnectArgs, samples: usize, json: bool) -> Result<()> {
+/// Starts a `bench bus-pong` process connected to `endpoint` with the extra `--cfg` overrides; returns it with
+/// the address of its UDP echo (the first line it prints).
+fn spawn_pong(
+    exe: &std::path::Path,
+    cell: &str,
+    endpoint: &str,
+    cfg: &[&str],
+) -> Result<(std::process::Child, std::net::SocketAddr)> {
+    use std::io::BufRead;
+    let mut command = Command::new(exe);
+    command.args(["--cell", cell, "-e", endpoint, "--cfg", "listen/endpoints:[]"]);
+    for c in cfg {
+        command.args(["--cfg", c]);
+    }
+    let mut child = command
+        .args(["bench", "bus-pong"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .context("starting the pong process")?;
+    let mut line = String::new();
+    let stdout = child.stdout.take().context("the pong process's stdout")?;
+    std::io::BufReader::new(stdout)
+        .read_line(&mut line)
+        .context("reading the pong process's UDP address")?;
+    let address = line
+        .trim()
+        .strip_prefix("udp-echo ")
+        .and_then(|a| a.parse().ok())
+        .with_context(|| format!("the pong process printed {line:?}, not `udp-echo ADDRESS`"));
+    match address {
+        Ok(address) => Ok((child, address)),
+        Err(e) => {
+            let _ = child.kill();
+            let _ = child.wait();
+            Err(e)
+        }
+    }
+}
+
+/// A free endpoint on loopback for `bench bus --link LINK`; a unix socket is `DIR/comanip-bench-PID-NAME.sock`
+/// (a stale one of that name is removed first).
+fn bench_endpoint(link: &str, dir: &std::path::Path, name: &str) -> Result<String> {
+    let tcp = bench::free_loopback_endpoint().context("finding a free port")?;
+    Ok(match link {
+        "udp" => tcp.replacen("tcp/", "udp/", 1),
+        "unixsock" => {
+            let path = dir.join(format!("comanip-bench-{}-{name}.sock", std::process::id()));
+            let _ = std::fs::remove_file(&path);
+            format!("unixsock-stream/{}", path.display())
+        }
+        _ => tcp,
+    })
+}
+
+/// One phase (idle or busy) of `bench bus`: every row interleaved, so that all see the same machine state.
+struct BusPhase {
+    small: bench::RoundTrip,
+    plan: bench::RoundTrip,
+    polling: bench::RoundTrip,
+    wakeup: bench::RoundTrip,
+    lowlatency_small: bench::RoundTrip,
+    lowlatency_plan: bench::RoundTrip,
+    udp: bench::RoundTrip,
+}
+
+impl BusPhase {
+    fn measure(
+        default: &bench::Pinger,
+        lowlatency: &bench::Pinger,
+        udp: &bench::UdpPinger,
+        plan_bytes: usize,
+        samples: usize,
+    ) -> Self {
+        use bench::Probe;
+        let rows = [
+            (Probe::Zenoh(default, Wait::Block), 64),
+            (Probe::Zenoh(default, Wait::Block), plan_bytes),
+            (Probe::Zenoh(default, Wait::BusyPoll), 64),
+            (Probe::Zenoh(default, Wait::Wakeup), 64),
+            (Probe::Zenoh(lowlatency, Wait::Block), 64),
+            (Probe::Zenoh(lowlatency, Wait::Block), plan_bytes),
+            (Probe::Udp(udp), 64),
+        ];
+        let r = bench::interleaved_round_trips(&rows, samples);
+        Self {
+            small: r[0],
+            plan: r[1],
+            polling: r[2],
+            wakeup: r[3],
+            lowlatency_small: r[4],
+            lowlatency_plan: r[5],
+            udp: r[6],
+        }
+    }
+
+    fn default_lost(&self) -> usize {
+        self.small.lost + self.plan.lost + self.polling.lost + self.wakeup.lost
+    }
+}
+
+fn bus(connect: &ConnectArgs, samples: usize, link: &str, json: bool) -> Result<()> {
     let exe = std::env::current_exe()?;
-    let endpoint = bench::free_loopback_endpoint().context("finding a free port")?;
+    // Two session pairs, each ours <-> one pong process: zenoh's default transport and its low-latency one
+    // (which both ends of a link must use). Each pair has a cell of its own so that no ping crosses over.
+    let socket_dir = std::env::temp_dir();
+    let endpoint = bench_endpoint(link, &socket_dir, "default")?;
     let mut ours = connect.clone();
     ours.listen = vec![endpoint.clone()];
     ours.connect = vec![];
     let bus = Bus::open(&ours).context("opening the benchmark session")?;
-    let mut children = comanip_cell::Children(vec![
-        Command::new(&exe)
-            .args([
-                "--cell",
-                bus.cell(),
-                "-e",
-                &endpoint,
-                "--cfg",
-                "listen/endpoints:[]",
-                "bench",
-                "bus-pong",
-            ])
-            .stdin(Stdio::null())
-            .spawn()
-            .context("starting the pong process")?,
-    ]);
+    let lowlatency_endpoint = bench_endpoint(link, &socket_dir, "lowlatency")?;
+    let mut ours_lowlatency = ours.clone();
+    ours_lowlatency.cell = format!("{}-lowlatency", bus.cell());
+    ours_lowlatency.listen = vec![lowlatency_endpoint.clone()];
+    ours_lowlatency
+        .cfg
+        .extend(bench::LOWLATENCY_CFG.iter().map(|c| c.to_string()));
+    let bus_lowlatency = Bus::open(&ours_lowlatency).context("opening the low-latency benchmark session")?;
+    let mut children = comanip_cell::Children(vec![]);
+    let (pong, udp_echo) = spawn_pong(&exe, bus.cell(), &endpoint, &[])?;
+    children.0.push(pong);
+    let (pong, _) = spawn_pong(
+        &exe,
+        bus_lowlatency.cell(),
+        &lowlatency_endpoint,
+        &bench::LOWLATENCY_CFG,
+    )?;
+    children.0.push(pong);
     if !bench::wait_for_pong(&bus, Duration::from_secs(15))? {
         bail!("the pong process did not answer within 15 s");
     }
+    if !bench::wait_for_pong(&bus_lowlatency, Duration::from_secs(15))? {
+        bail!("the low-latency pong process did not answer within 15 s");
+    }
+    let default = bench::Pinger::new(&bus)?;
+    let lowlatency = bench::Pinger::new(&bus_lowlatency)?;
+    let udp = bench::UdpPinger::new(udp_echo).context("opening the UDP pinger")?;
     let (encode_wrench_ns, decode_wrench_ns) = bench::cdr_wrench_ns(200_000);
     let plan_bytes = bench::plan_payload_bytes();
-    let idle_small = bench::round_trips(&bus, 64, samples, Wait::Block)?;
-    let idle_plan = bench::round_trips(&bus, plan_bytes, samples, Wait::Block)?;
-    let idle_polling = bench::round_trips(&bus, 64, samples, Wait::BusyPoll)?;
-    let idle_wakeup = bench::round_trips(&bus, 64, samples, Wait::Wakeup)?;
+    let idle = BusPhase::measure(&default, &lowlatency, &udp, plan_bytes, samples);
     // Busy: one lowest-priority burner per core keeps the CPUs from idling.
     let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
     for _ in 0..cores {
@@ -262,46 +378,53 @@ fn bus(connect: &ConnectArgs, samples: usize, json: bool) -> Result<()> {
         );
     }
     std::thread::sleep(Duration::from_millis(300));
-    let busy_small = bench::round_trips(&bus, 64, samples, Wait::Block)?;
-    let busy_plan = bench::round_trips(&bus, plan_bytes, samples, Wait::Block)?;
-    let busy_polling = bench::round_trips(&bus, 64, samples, Wait::BusyPoll)?;
-    let busy_wakeup = bench::round_trips(&bus, 64, samples, Wait::Wakeup)?;
+    let busy = BusPhase::measure(&default, &lowlatency, &udp, plan_bytes, samples);
     drop(children);
+    let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { f64::NAN };
     let report = bench::BusReport {
         encode_wrench_ns,
         decode_wrench_ns,
         plan_payload_bytes: plan_bytes,
-        roundtrip_64b_idle_p50_us: idle_small.p50_us,
-        roundtrip_64b_idle_p99_us: idle_small.p99_us,
-        roundtrip_plan_idle_p50_us: idle_plan.p50_us,
-        roundtrip_plan_idle_p99_us: idle_plan.p99_us,
-        roundtrip_64b_busy_p50_us: busy_small.p50_us,
-        roundtrip_64b_busy_p99_us: busy_small.p99_us,
-        roundtrip_plan_busy_p50_us: busy_plan.p50_us,
-        roundtrip_plan_busy_p99_us: busy_plan.p99_us,
-        roundtrip_64b_idle_polling_p50_us: idle_polling.p50_us,
-        roundtrip_64b_idle_polling_p99_us: idle_polling.p99_us,
-        roundtrip_64b_busy_polling_p50_us: busy_polling.p50_us,
-        roundtrip_64b_busy_polling_p99_us: busy_polling.p99_us,
-        roundtrip_64b_idle_wakeup_p50_us: idle_wakeup.p50_us,
-        roundtrip_64b_idle_wakeup_p99_us: idle_wakeup.p99_us,
-        roundtrip_64b_busy_wakeup_p50_us: busy_wakeup.p50_us,
-        roundtrip_64b_busy_wakeup_p99_us: busy_wakeup.p99_us,
+        roundtrip_64b_idle_p50_us: idle.small.p50_us,
+        roundtrip_64b_idle_p99_us: idle.small.p99_us,
+        roundtrip_plan_idle_p50_us: idle.plan.p50_us,
+        roundtrip_plan_idle_p99_us: idle.plan.p99_us,
+        roundtrip_64b_busy_p50_us: busy.small.p50_us,
+        roundtrip_64b_busy_p99_us: busy.small.p99_us,
+        roundtrip_plan_busy_p50_us: busy.plan.p50_us,
+        roundtrip_plan_busy_p99_us: busy.plan.p99_us,
+        roundtrip_64b_idle_polling_p50_us: idle.polling.p50_us,
+        roundtrip_64b_idle_polling_p99_us: idle.polling.p99_us,
+        roundtrip_64b_busy_polling_p50_us: busy.polling.p50_us,
+        roundtrip_64b_busy_polling_p99_us: busy.polling.p99_us,
+        roundtrip_64b_idle_wakeup_p50_us: idle.wakeup.p50_us,
+        roundtrip_64b_idle_wakeup_p99_us: idle.wakeup.p99_us,
+        roundtrip_64b_busy_wakeup_p50_us: busy.wakeup.p50_us,
+        roundtrip_64b_busy_wakeup_p99_us: busy.wakeup.p99_us,
         roundtrip_spin_us: bench::SPIN.as_secs_f64() * 1e6,
-        roundtrip_samples: idle_small.samples,
-        lost: [
-            idle_small,
-            idle_plan,
-            idle_polling,
-            idle_wakeup,
-            busy_small,
-            busy_plan,
-            busy_polling,
-            busy_wakeup,
-        ]
-        .iter()
-        .map(|r| r.lost)
-        .sum(),
+        roundtrip_samples: idle.small.samples,
+        lost: idle.default_lost() + busy.default_lost(),
+        roundtrip_64b_idle_lowlatency_p50_us: idle.lowlatency_small.p50_us,
+        roundtrip_64b_idle_lowlatency_p99_us: idle.lowlatency_small.p99_us,
+        roundtrip_plan_idle_lowlatency_p50_us: idle.lowlatency_plan.p50_us,
+        roundtrip_plan_idle_lowlatency_p99_us: idle.lowlatency_plan.p99_us,
+        roundtrip_64b_busy_lowlatency_p50_us: busy.lowlatency_small.p50_us,
+        roundtrip_64b_busy_lowlatency_p99_us: busy.lowlatency_small.p99_us,
+        roundtrip_plan_busy_lowlatency_p50_us: busy.lowlatency_plan.p50_us,
+        roundtrip_plan_busy_lowlatency_p99_us: busy.lowlatency_plan.p99_us,
+        lowlatency_lost: idle.lowlatency_small.lost
+            + idle.lowlatency_plan.lost
+            + busy.lowlatency_small.lost
+            + busy.lowlatency_plan.lost,
+        floor_udp_64b_idle_p50_us: idle.udp.p50_us,
+        floor_udp_64b_idle_p99_us: idle.udp.p99_us,
+        floor_udp_64b_busy_p50_us: busy.udp.p50_us,
+        floor_udp_64b_busy_p99_us: busy.udp.p99_us,
+        floor_udp_lost: idle.udp.lost + busy.udp.lost,
+        zenoh_over_floor_64b_idle_p50: ratio(idle.small.p50_us, idle.udp.p50_us),
+        zenoh_over_floor_64b_busy_p50: ratio(busy.small.p50_us, busy.udp.p50_us),
+        zenoh_over_floor_64b_idle_lowlatency_p50: ratio(idle.lowlatency_small.p50_us, idle.udp.p50_us),
+        zenoh_over_floor_64b_busy_lowlatency_p50: ratio(busy.lowlatency_small.p50_us, busy.udp.p50_us),
     };
     print_report(&report, json)
 }
