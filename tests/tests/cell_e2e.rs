@@ -227,8 +227,10 @@ fn command_log(bus: &Bus) -> (Arc<Mutex<CommandLog>>, comanip_bus::Subscription)
     (log, sub)
 }
 
-/// Asserts test (1)'s figures on a peg-in-hole run's summary.
-fn check_peg_in_hole(summary: &Summary) {
+/// Asserts test (1)'s figures on a peg-in-hole run's summary; with `belief_held`, also that the belief in the
+/// last goal is >= 0.9 at the end (the bundled model; a model fitted in the test from one demonstration per goal
+/// is not held to it).
+fn check_peg_in_hole(summary: &Summary, belief_held: bool) {
     eprintln!("{summary}");
     for goal in ["left", "right"] {
         let seg = summary
@@ -246,6 +248,15 @@ fn check_peg_in_hole(summary: &Summary) {
         assert!(
             t <= 3.0,
             "belief in `{goal}` reached 0.9 only {t:.2} s after the person headed for it (limit 3 s)"
+        );
+    }
+    if belief_held {
+        let last = summary.segments.last().expect("segments");
+        assert!(
+            last.belief_at_end >= 0.9,
+            "belief in `{}` at the end of the run {:.3} (the peg is in its hole; needs >= 0.9)",
+            last.goal,
+            last.belief_at_end
         );
     }
     let p = summary.tool_position;
@@ -276,6 +287,7 @@ fn check_peg_in_hole(summary: &Summary) {
 /// peg first went into the right hole, so the logs show the margin to the scenario's end (20 s).
 fn peg_in_hole_run(cell_name: &str, model: Option<PathBuf>) {
     let mut cell = Cell::new(cell_name);
+    let bundled = model.is_none();
     let model = model.unwrap_or_else(|| write_bundled_model(&cell));
     cell.start_services(&model, "", "");
     let monitor = Monitor::start(&cell.bus).expect("monitor");
@@ -299,7 +311,7 @@ fn peg_in_hole_run(cell_name: &str, model: Option<PathBuf>) {
         "peg-in-hole ({cell_name}): peg first in the right hole at {:?} s of 20 s",
         *inserted_at.lock().unwrap()
     );
-    check_peg_in_hole(&monitor.summary());
+    check_peg_in_hole(&monitor.summary(), bundled);
 }
 
 #[test]

@@ -44,8 +44,13 @@ pub struct Config {
     /// Floor of each log-belief below the largest one (natural log), so a ruled-out goal can be chosen again.
     /// Default -8, in [-50, -0.1].
     pub log_floor: f64,
-    /// Force measurement noise variance added to the model's variance in the likelihood, N^2. Default 1, in
-    /// (0, 1e4].
+    /// Force noise variance added to the model's variance in the likelihood, N^2: the sensor's noise and the
+    /// person's run-to-run variation that a model fitted to a few demonstrations does not see (its fitted noise
+    /// variances are 0.3-4 N^2; the authors' fits gave 12.5-14.5 N^2). Default 9 (3 N), in (0, 1e4]. Replayed
+    /// through the estimator (`examples/belief_replay.rs`), 6 peg-in-hole demo logs on 5 model sets: 9 against 1
+    /// kept or raised, per goal, the share of time the belief in the true goal was >= 0.9 (on the bundled model
+    /// 68.5 -> 86.7 % for the first goal, 65.3 -> 88.3 % for the second) and cut its drops below 0.5 from 5-18
+    /// to 1-9 per run.
     pub sensor_noise_variance_n2: f64,
     /// Also add each GP's fitted observation-noise variance (sigma_n^2 of eq. 1): the measured force is a new
     /// observation, whose predictive variance is the latent variance plus that noise. Default true.
@@ -64,7 +69,7 @@ impl Default for Config {
             model: PathBuf::from("models/default.json"),
             min_force_n: 3.0,
             log_floor: -8.0,
-            sensor_noise_variance_n2: 1.0,
+            sensor_noise_variance_n2: 9.0,
             include_model_noise: true,
             max_state_age_s: 0.05,
             poll_timeout_s: 0.1,

@@ -10,6 +10,7 @@
 //! the tool pose of the sample's instant (from a short history of robot states) and feeds the predictions to [`comanip_models::Belief::update`] (Gaussian likelihood with
 //! the model's variance plus noise, log space, 3 N gate, floor). It allocates nothing per sample. [`run`] is the
 //! bus wrapper; [`Config`] its settings (the file `services/intent/intent.toml` holds the defaults).
+//! `examples/belief_replay.rs` replays a run's MCAP log through the estimator with other settings, offline.
 //!
 //! Conventions: the force models predict the force the human and the environment exert ON the tool, in the frame
 //! of the model file (the base frame); sensing publishes exactly that force (the control frame, whose axes are the
