@@ -455,15 +455,30 @@ fn silent_robot_state_stops_the_driver_and_it_resumes() {
     let missed_before = cell.missed_commands;
     cell.run_for(0.3);
     let missed = cell.missed_commands - missed_before;
+    let end_ns = cell.now_ns();
     cell.drain_statuses(Duration::from_millis(20));
     let log = cell.stop();
+    // Commanding again: every state of the resumed stretch was answered with a command.
     assert!(missed < 10, "{missed} commands missed after resuming");
-    // Running again after the silence (the driver stops once more when the harness stops stepping, and may
-    // report that before the end: look at the resumed stretch, not the last status).
-    let resumed = log
+    // The change of mode out of Stopped is reported at once (how many statuses follow depends on how fast the
+    // lockstep runs in wall time, at one per wall millisecond). No plan was sent, so the driver resumes in
+    // fallback, and it does not stop again while the states keep coming (it stops once more when the harness
+    // stops stepping, stamped with the last state: look before that).
+    let after: Vec<_> = log
         .iter()
         .filter(|s| s.header.stamp.as_nanos() > stopped.header.stamp.as_nanos())
-        .filter(|s| s.mode != DriverMode::Stopped)
-        .count();
-    assert!(resumed > 10, "{resumed} statuses not stopped after resuming");
+        .collect();
+    let first = after
+        .iter()
+        .find(|s| s.mode != DriverMode::Stopped)
+        .unwrap_or_else(|| panic!("no status out of Stopped after resuming: {after:?}"));
+    assert_eq!(first.mode, DriverMode::Fallback, "{first:?}");
+    let stopped_again: Vec<_> = after
+        .iter()
+        .filter(|s| s.header.stamp.as_nanos() < end_ns && s.mode == DriverMode::Stopped)
+        .collect();
+    assert!(
+        stopped_again.is_empty(),
+        "stopped while states kept coming: {stopped_again:?}"
+    );
 }
