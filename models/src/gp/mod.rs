@@ -13,6 +13,7 @@ mod model;
 mod nll;
 mod scalar;
 mod synthetic;
+mod vexp;
 
 pub use bench::{GpBenchReport, GpBenchSettings, run_gp_benchmark};
 pub use error::GpError;

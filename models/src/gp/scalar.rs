@@ -10,6 +10,8 @@ use crate::{ForcePrediction, MAX_DIM};
 /// Most training points a GP may hold: the prediction keeps its `k_*` vector on the stack
 /// (`MAX_TRAINING_POINTS` f64s) so it never allocates. The paper uses 50; the MPC cost grows as M^2.
 pub const MAX_TRAINING_POINTS: usize = 256;
+/// Training sets up to this size predict with a smaller stack buffer (the paper's 50 points fit).
+const SMALL_TRAINING_SET: usize = 64;
 
 /// A GP over the pose for one force dimension (eqs. 1-2), ready to predict.
 ///
@@ -29,6 +31,9 @@ pub const MAX_TRAINING_POINTS: usize = 256;
 pub struct ScalarGp {
     input_dim: usize,
     inputs: Vec<f64>,
+    /// The inputs transposed (`input_dim x M`: coordinate k of every point in row k), so the prediction's
+    /// loops over the points run over contiguous lanes.
+    inputs_by_axis: Vec<f64>,
     targets: Vec<f64>,
     hyper: Hyperparameters,
     mean: MeanFunction,
@@ -121,9 +126,16 @@ impl ScalarGp {
         if alpha.iter().chain(&k_inv).any(|v| !v.is_finite()) {
             return Err(GpError::NotPositiveDefinite { what: what.into() });
         }
+        let mut inputs_by_axis = vec![0.0; m * input_dim];
+        for (j, xj) in inputs.chunks_exact(input_dim).enumerate() {
+            for (k, v) in xj.iter().enumerate() {
+                inputs_by_axis[k * m + j] = *v;
+            }
+        }
         Ok(Self {
             input_dim,
             inputs,
+            inputs_by_axis,
             targets,
             hyper,
             mean,
@@ -179,43 +191,111 @@ impl ScalarGp {
             out.variance[row] = f64::NAN;
             return;
         }
-        match self.input_dim {
-            1 => self.predict_d::<1>(x, out, row),
-            2 => self.predict_d::<2>(x, out, row),
-            3 => self.predict_d::<3>(x, out, row),
-            4 => self.predict_d::<4>(x, out, row),
-            5 => self.predict_d::<5>(x, out, row),
-            _ => self.predict_d::<6>(x, out, row),
+        // The kernel buffer lives on the stack, sized for the paper's 50 points unless the model has more (so a
+        // prediction does not clear 2 KB it does not use).
+        match (self.input_dim, self.targets.len() <= SMALL_TRAINING_SET) {
+            (1, true) => self.predict_d::<1, SMALL_TRAINING_SET>(x, out, row),
+            (2, true) => self.predict_d::<2, SMALL_TRAINING_SET>(x, out, row),
+            (3, true) => self.predict_d::<3, SMALL_TRAINING_SET>(x, out, row),
+            (4, true) => self.predict_d::<4, SMALL_TRAINING_SET>(x, out, row),
+            (5, true) => self.predict_d::<5, SMALL_TRAINING_SET>(x, out, row),
+            (_, true) => self.predict_d::<6, SMALL_TRAINING_SET>(x, out, row),
+            (1, false) => self.predict_d::<1, MAX_TRAINING_POINTS>(x, out, row),
+            (2, false) => self.predict_d::<2, MAX_TRAINING_POINTS>(x, out, row),
+            (3, false) => self.predict_d::<3, MAX_TRAINING_POINTS>(x, out, row),
+            (4, false) => self.predict_d::<4, MAX_TRAINING_POINTS>(x, out, row),
+            (5, false) => self.predict_d::<5, MAX_TRAINING_POINTS>(x, out, row),
+            (_, false) => self.predict_d::<6, MAX_TRAINING_POINTS>(x, out, row),
         }
     }
 
     // The input dimension is a const generic so the per-point loops over D unroll (3-D is the common case).
+    fn predict_d<const D: usize, const M: usize>(&self, x: &[f64], out: &mut ForcePrediction, row: usize) {
+        // One runtime dispatch per prediction: the whole body compiles for the CPU's vector extensions.
+        pulp::Arch::new().dispatch(PredictRow::<D, M> {
+            gp: self,
+            x,
+            out,
+            row,
+        });
+    }
+
+    #[inline(always)]
     #[allow(clippy::needless_range_loop)] // The symmetric Hessian triangle reads clearest with indices.
-    fn predict_d<const D: usize>(&self, x: &[f64], out: &mut ForcePrediction, row: usize) {
+    fn predict_body<S: pulp::Simd, const D: usize, const M: usize>(
+        &self,
+        simd: S,
+        x: &[f64],
+        out: &mut ForcePrediction,
+        row: usize,
+    ) {
         let m = self.targets.len();
         let mut xq = [0.0; D];
         xq.copy_from_slice(&x[..D]);
         let mut il2 = [0.0; D];
         il2.copy_from_slice(&self.inv_l2[..D]);
         let sf2 = self.hyper.signal_variance;
-        let mut kbuf = [0.0f64; MAX_TRAINING_POINTS];
+        let axis = |k: usize| &self.inputs_by_axis[k * m..(k + 1) * m];
 
-        // Eq. 2 mean: sum_j alpha_j k_j; dk_j/dx = -k_j q_j, d2k_j/dx2 = k_j (q_j q_j^T - diag(l^-2)),
-        // with q_j = diag(l^-2) (x - x_j).
-        let mut sum_ak = 0.0;
+        // Kernel values k_j = sf2 exp(-s_j / 2), s_j = sum_k (x_k - x_jk)^2 / l_k^2 (eq. 1), elementwise over
+        // the points (vectorised), the exp included.
+        let mut kbuf = [0.0f64; M];
+        let kv = &mut kbuf[..m];
+        for k in 0..D {
+            let (xk, c) = (xq[k], -0.5 * il2[k]);
+            for (s, xjk) in kv.iter_mut().zip(axis(k)) {
+                let r = xk - xjk;
+                *s += r * r * c;
+            }
+        }
+        for v in kv.iter_mut() {
+            *v = sf2 * super::vexp::exp_lane(*v);
+        }
+        let mut abuf = [0.0f64; M];
+        let av = &mut abuf[..m];
+        for ((a, kj), alpha) in av.iter_mut().zip(kv.iter()).zip(&self.alpha) {
+            *a = alpha * kj;
+        }
+
+        // Eq. 2 mean: sum_j a_j with a_j = alpha_j k_j; dk_j/dx = -k_j q_j, d2k_j/dx2 = k_j (q_j q_j^T -
+        // diag(l^-2)), with q_j = diag(l^-2) (x - x_j). Ten reductions over the points for D = 3, in vector
+        // accumulators (the compiler does not reorder a float sum by itself).
+        let zero = simd.splat_f64s(0.0);
+        let mut acc_sum = zero;
+        let mut acc_g = [zero; D];
+        let mut acc_h = [[zero; D]; D];
+        let (a_head, a_tail) = S::as_simd_f64s(av);
+        let lanes = m - a_tail.len();
+        let mut heads: [&[S::f64s]; D] = [&[]; D];
+        for k in 0..D {
+            heads[k] = S::as_simd_f64s(axis(k)).0;
+        }
+        let xs: [S::f64s; D] = std::array::from_fn(|k| simd.splat_f64s(xq[k]));
+        let ls: [S::f64s; D] = std::array::from_fn(|k| simd.splat_f64s(il2[k]));
+        for (v, a) in a_head.iter().enumerate() {
+            let q: [S::f64s; D] =
+                std::array::from_fn(|k| simd.mul_f64s(simd.sub_f64s(xs[k], heads[k][v]), ls[k]));
+            acc_sum = simd.add_f64s(acc_sum, *a);
+            for k in 0..D {
+                let aq = simd.mul_f64s(*a, q[k]);
+                acc_g[k] = simd.add_f64s(acc_g[k], aq);
+                for l in k..D {
+                    acc_h[k][l] = simd.mul_add_f64s(aq, q[l], acc_h[k][l]);
+                }
+            }
+        }
+        let mut sum_ak = simd.reduce_sum_f64s(acc_sum);
         let mut g = [0.0; D];
         let mut h = [[0.0; D]; D];
-        for (j, (xj, aj)) in self.inputs.chunks_exact(D).zip(&self.alpha).enumerate() {
-            let mut q = [0.0; D];
-            let mut s = 0.0;
-            for k in 0..D {
-                let r = xq[k] - xj[k];
-                q[k] = r * il2[k];
-                s += r * q[k];
+        for k in 0..D {
+            g[k] = -simd.reduce_sum_f64s(acc_g[k]);
+            for l in k..D {
+                h[k][l] = simd.reduce_sum_f64s(acc_h[k][l]);
             }
-            let kj = sf2 * (-0.5 * s).exp();
-            kbuf[j] = kj;
-            let a = aj * kj;
+        }
+        for (j, a) in a_tail.iter().enumerate() {
+            let j = lanes + j;
+            let q: [f64; D] = std::array::from_fn(|k| (xq[k] - axis(k)[j]) * il2[k]);
             sum_ak += a;
             for k in 0..D {
                 g[k] -= a * q[k];
@@ -226,22 +306,17 @@ impl ScalarGp {
         }
 
         // Eq. 2 variance: sf2 - k^T K_y^-1 k; d/dx = -2 sum_i (K_y^-1 k)_i dk_i/dx = 2 sum_i w_i k_i q_i.
-        let kv = &kbuf[..m];
-        let mut wbuf = [0.0f64; MAX_TRAINING_POINTS];
-        pulp::Arch::new().dispatch(KinvTimesK {
-            k_inv: &self.k_inv,
-            k: kv,
-            w: &mut wbuf[..m],
-        });
-        let mut quad = 0.0;
-        let mut vg = [0.0; D];
-        for ((ki, wi), xi) in kv.iter().zip(&wbuf[..m]).zip(self.inputs.chunks_exact(D)) {
-            let kw = ki * wi;
-            quad += kw;
-            for k in 0..D {
-                vg[k] += 2.0 * kw * (xq[k] - xi[k]) * il2[k];
-            }
-        }
+        let variance = pulp::WithSimd::with_simd(
+            KernelQuadratic::<D> {
+                k_inv: &self.k_inv,
+                k: kv,
+                inputs_by_axis: &self.inputs_by_axis,
+                x: xq,
+                inv_l2: il2,
+            },
+            simd,
+        );
+        let (quad, vg) = (variance.quad, variance.grad);
 
         let (m0, mk, dm, d2m) = self.mean.eval2(x);
         out.mean[row] = sum_ak + m0;
@@ -260,44 +335,126 @@ impl ScalarGp {
     }
 }
 
-/// `w = K_y^-1 k` (row-major, M x M), the O(M^2) part of a prediction. Run through pulp's runtime dispatch
-/// so it uses AVX2/AVX-512 FMA where the CPU has them (the workspace builds for baseline x86-64); summation
-/// order, hence the last bits, depend on the vector width, but never between two calls on one machine.
-struct KinvTimesK<'a> {
-    k_inv: &'a [f64],
-    k: &'a [f64],
-    w: &'a mut [f64],
+/// [`ScalarGp::predict_body`] under pulp's runtime dispatch.
+struct PredictRow<'a, 'b, const D: usize, const M: usize> {
+    gp: &'a ScalarGp,
+    x: &'a [f64],
+    out: &'b mut ForcePrediction,
+    row: usize,
 }
 
-impl pulp::WithSimd for KinvTimesK<'_> {
+impl<const D: usize, const M: usize> pulp::WithSimd for PredictRow<'_, '_, D, M> {
     type Output = ();
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, simd: S) {
+        self.gp.predict_body::<S, D, M>(simd, self.x, self.out, self.row);
+    }
+}
+
+/// `k^T K_y^-1 k` and its gradient `2 sum_i w_i k_i q_i` with `w = K_y^-1 k` (row-major, M x M), the O(M^2)
+/// part of a prediction. Run through pulp's runtime
+/// dispatch so it uses AVX2/AVX-512 FMA where the CPU has them (the workspace builds for baseline x86-64);
+/// summation order, hence the last bits, depend on the vector width, but never between two calls on one
+/// machine.
+struct KernelQuadratic<'a, const D: usize> {
+    k_inv: &'a [f64],
+    k: &'a [f64],
+    /// Training inputs by axis (`D x M`).
+    inputs_by_axis: &'a [f64],
+    x: [f64; D],
+    inv_l2: [f64; D],
+}
+
+/// What [`KernelQuadratic`] returns.
+struct Quadratic<const D: usize> {
+    quad: f64,
+    grad: [f64; D],
+}
+
+impl<const D: usize> pulp::WithSimd for KernelQuadratic<'_, D> {
+    type Output = Quadratic<D>;
+
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // Indexing the D-arrays side by side reads clearest.
+    fn with_simd<S: pulp::Simd>(self, simd: S) -> Quadratic<D> {
         let m = self.k.len();
-        if m == 0 {
-            return;
+        let mut out = Quadratic {
+            quad: 0.0,
+            grad: [0.0; D],
+        };
+        if m == 0 || m > MAX_TRAINING_POINTS {
+            return out;
         }
-        let (kh, kt) = S::as_simd_f64s(self.k);
-        for (row, wi) in self.k_inv.chunks_exact(m).zip(self.w.iter_mut()) {
-            let (rh, rt) = S::as_simd_f64s(row);
-            let mut a0 = simd.splat_f64s(0.0);
-            let mut a1 = simd.splat_f64s(0.0);
-            let r2 = rh.chunks_exact(2);
-            let k2 = kh.chunks_exact(2);
-            let (rr, kr) = (r2.remainder(), k2.remainder());
-            for (r, k) in r2.zip(k2) {
-                a0 = simd.mul_add_f64s(r[0], k[0], a0);
-                a1 = simd.mul_add_f64s(r[1], k[1], a1);
+        // w = K_y^-1 k as a sum of columns (K_y^-1 is symmetric: column j = row j), four at a time, so w stays
+        // in vector registers and no row needs a horizontal sum.
+        let mut wbuf = [0.0f64; MAX_TRAINING_POINTS];
+        let w = &mut wbuf[..m];
+        let mut rows = self.k_inv.chunks_exact(m).zip(self.k);
+        while let (Some((r0, k0)), Some((r1, k1)), Some((r2, k2)), Some((r3, k3))) =
+            (rows.next(), rows.next(), rows.next(), rows.next())
+        {
+            let (c0, c1, c2, c3) = (
+                simd.splat_f64s(*k0),
+                simd.splat_f64s(*k1),
+                simd.splat_f64s(*k2),
+                simd.splat_f64s(*k3),
+            );
+            let (wh, wt) = S::as_mut_simd_f64s(w);
+            let ((h0, t0), (h1, t1)) = (S::as_simd_f64s(r0), S::as_simd_f64s(r1));
+            let ((h2, t2), (h3, t3)) = (S::as_simd_f64s(r2), S::as_simd_f64s(r3));
+            for ((((wv, a), b), c), d) in wh.iter_mut().zip(h0).zip(h1).zip(h2).zip(h3) {
+                let acc = simd.mul_add_f64s(*a, c0, *wv);
+                let acc = simd.mul_add_f64s(*b, c1, acc);
+                let acc = simd.mul_add_f64s(*c, c2, acc);
+                *wv = simd.mul_add_f64s(*d, c3, acc);
             }
-            for (r, k) in rr.iter().zip(kr) {
-                a0 = simd.mul_add_f64s(*r, *k, a0);
+            for ((((wv, a), b), c), d) in wt.iter_mut().zip(t0).zip(t1).zip(t2).zip(t3) {
+                *wv += a * k0 + b * k1 + c * k2 + d * k3;
             }
-            let mut s = simd.reduce_sum_f64s(a0) + simd.reduce_sum_f64s(a1);
-            for (x, y) in rt.iter().zip(kt) {
-                s += x * y;
-            }
-            *wi = s;
         }
+        // The rows left over (m not a multiple of 4): `rows` stopped after taking up to three of them, so redo
+        // the last m % 4 rows one at a time.
+        let done = m - m % 4;
+        for (r, kj) in self.k_inv.chunks_exact(m).zip(self.k).skip(done) {
+            let c = simd.splat_f64s(*kj);
+            let (wh, wt) = S::as_mut_simd_f64s(w);
+            let (h, t) = S::as_simd_f64s(r);
+            for (wv, a) in wh.iter_mut().zip(h) {
+                *wv = simd.mul_add_f64s(*a, c, *wv);
+            }
+            for (wv, a) in wt.iter_mut().zip(t) {
+                *wv += a * kj;
+            }
+        }
+        // k_i w_i in place, then quad = sum_i k_i w_i and grad_k = 2 l_k^-2 sum_i k_i w_i (x_k - x_ik).
+        for (wi, ki) in w.iter_mut().zip(self.k) {
+            *wi *= ki;
+        }
+        let zero = simd.splat_f64s(0.0);
+        let (kw_head, kw_tail) = S::as_simd_f64s(w);
+        let lanes = m - kw_tail.len();
+        let mut acc_q = zero;
+        let mut acc_g = [zero; D];
+        let xs: [S::f64s; D] = std::array::from_fn(|k| simd.splat_f64s(self.x[k]));
+        for k in 0..D {
+            let (xh, _) = S::as_simd_f64s(&self.inputs_by_axis[k * m..(k + 1) * m]);
+            for (kw, xik) in kw_head.iter().zip(xh) {
+                acc_g[k] = simd.mul_add_f64s(*kw, simd.sub_f64s(xs[k], *xik), acc_g[k]);
+            }
+        }
+        for kw in kw_head {
+            acc_q = simd.add_f64s(acc_q, *kw);
+        }
+        out.quad = simd.reduce_sum_f64s(acc_q) + kw_tail.iter().sum::<f64>();
+        for k in 0..D {
+            let axis = &self.inputs_by_axis[k * m..(k + 1) * m];
+            let mut gk = simd.reduce_sum_f64s(acc_g[k]);
+            for (j, kw) in kw_tail.iter().enumerate() {
+                gk += kw * (self.x[k] - axis[lanes + j]);
+            }
+            out.grad[k] = 2.0 * self.inv_l2[k] * gk;
+        }
+        out
     }
 }
