@@ -11,7 +11,10 @@
 //!   that forwards it to the driver): the path sim -> sensing -> driver -> robot, two services and four hops.
 //!   With `colocate` (sensing and driver in one process, the wrench handed over inside it) the path has two
 //!   hops, and the answer is the first command stamped at least `k`'s (the driver's wrench-sync wait makes
-//!   command `k` render wrench `k`; the ticks where it ran out are counted as `wrench_late` reports).
+//!   command `k` render wrench `k`; the ticks where it ran out are counted as `wrench_late` reports). With
+//!   `in_process` sensing and driver are threads of the bench's process, on the session that hosts the sim (a
+//!   cell PC whose robot and F/T interfaces live in the control process): no network hop at all, the same
+//!   answer as with `colocate`.
 //! - **state-to-command latency**: from robot state `k` to command `k` (the driver's tick alone, two hops).
 //! - **period error** of the commands as the robot receives them, `|interval - 1 ms|` between commands `k` and
 //!   `k + 1`, and of the robot's own state publication (the sim's pacing, the driver's clock); a **miss** is a
@@ -53,6 +56,11 @@ pub struct CellBenchOptions {
     /// wrench reaches the driver inside the process, and the sensor-to-command path has two network hops, not
     /// four. Default false: every service a process of its own.
     pub colocate: bool,
+    /// Sensing and driver as threads of the bench's own process, on the session that hosts the sim: the
+    /// layout of a cell PC whose robot and F/T interfaces live in the control process (as libfranka's or
+    /// ur_rtde's do), so the sensor-to-command path crosses no network hop; intent, ergonomics and planner stay
+    /// processes of their own. Excludes `colocate`. Default false.
+    pub in_process: bool,
     /// Real-time priority (SCHED_FIFO, 1..=99) for the robot's side of the path: the bench's router and sim,
     /// and sensing and driver (started under `chrt -f`); the other services and the burners stay at the normal
     /// policy (`chrt -o 0`). As on a cell PC where the control path runs real-time and the planner does not.
@@ -71,6 +79,7 @@ impl CellBenchOptions {
             warmup_s: 2.0,
             burners: None,
             colocate: false,
+            in_process: false,
             realtime_priority: None,
         }
     }
@@ -518,6 +527,15 @@ fn make_this_thread_realtime(priority: u8) -> Result<(), CellBenchError> {
     Ok(())
 }
 
+/// Triggers a shutdown when dropped.
+struct StopOnDrop(Shutdown);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.trigger();
+    }
+}
+
 fn logs(dir: &Path, services: &[&str]) -> String {
     services
         .iter()
@@ -547,6 +565,11 @@ pub fn run_cell_bench(options: &CellBenchOptions) -> Result<CellBenchReport, Cel
             "warmup_s = {}: must be in [0, 60]",
             options.warmup_s
         )));
+    }
+    if options.colocate && options.in_process {
+        return Err(CellBenchError::Options(
+            "colocate and in_process: choose one layout".into(),
+        ));
     }
     let dir = work_dir()?;
     let result = run_in(options, &dir);
@@ -599,6 +622,8 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
     ];
     if options.colocate {
         processes.insert(0, (&["sensing", "driver"], None));
+    } else if options.in_process {
+        // Started below, on this process's session (threads inherit this thread's real-time policy).
     } else {
         processes.insert(0, (&["sensing"], None));
         processes.insert(1, (&["driver"], None));
@@ -619,13 +644,41 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
             if control { control_policy } else { other_policy },
         )?);
     }
+    let control_shutdown = Shutdown::new();
+    let mut control_threads = Vec::new();
+    if options.in_process {
+        let (b, s) = (bus.clone(), control_shutdown.clone());
+        control_threads.push(
+            std::thread::Builder::new()
+                .name("bench-cell-sensing".into())
+                .spawn(move || {
+                    comanip_sensing::run(&b, &comanip_sensing::Config::default(), &s)
+                        .map_err(|e| e.to_string())
+                })
+                .map_err(io("starting the sensing thread"))?,
+        );
+        let (b, s) = (bus.clone(), control_shutdown.clone());
+        control_threads.push(
+            std::thread::Builder::new()
+                .name("bench-cell-driver".into())
+                .spawn(move || {
+                    comanip_driver::run(&b, &comanip_driver::Config::default(), &s).map_err(|e| e.to_string())
+                })
+                .map_err(io("starting the driver thread"))?,
+        );
+    }
+    // Stops the in-process services however this function returns.
+    let _stop_control = StopOnDrop(control_shutdown.clone());
     let ready_by = Instant::now() + Duration::from_secs(30);
     loop {
         let alive = bus.alive_services(Duration::from_millis(200)).unwrap_or_default();
         if names.iter().all(|n| alive.iter().any(|a| a == n)) {
             break;
         }
-        if Instant::now() > ready_by || children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(Some(_)))) {
+        if Instant::now() > ready_by
+            || children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(Some(_))))
+            || control_threads.iter().any(|t| t.is_finished())
+        {
             return Err(CellBenchError::Service(format!(
                 "services not all up within 30 s (alive {alive:?}); logs:\n{}",
                 logs(dir, &log_names)
@@ -754,6 +807,14 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
         }
     }
     drop(children);
+    control_shutdown.trigger();
+    for t in control_threads {
+        match t.join() {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(CellBenchError::Service(format!("in-process service: {e}"))),
+            Err(_) => return Err(CellBenchError::Service("an in-process service panicked".into())),
+        }
+    }
     if sim_report.steps < busy.end as u64 {
         return Err(CellBenchError::Sim(format!(
             "only {} steps simulated",
@@ -768,7 +829,7 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
         command: command.take(),
         plans: std::mem::take(&mut *plans.lock().unwrap_or_else(PoisonError::into_inner)),
         statuses: std::mem::take(&mut *statuses.lock().unwrap_or_else(PoisonError::into_inner)),
-        wrench_via_router: !options.colocate,
+        wrench_via_router: !(options.colocate || options.in_process),
     };
     let pair = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| [a, b]);
     let seen = raw_seen.load(Ordering::Relaxed).max(1);
@@ -777,6 +838,8 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
         realtime_priority: options.realtime_priority,
         layout: if options.colocate {
             "sensing+driver in one process"
+        } else if options.in_process {
+            "sim, sensing and driver in one process"
         } else {
             "every service a process"
         },

@@ -728,22 +728,35 @@ fn nan_wrench_makes_the_driver_hold_and_the_robot_holds_position() {
 /// depend on the machine's load, so they are printed and checked for being measured, not against the goals.
 #[test]
 fn bench_cell_reports_latency_period_error_and_mpc_rate() {
+    // Every service a process, then sim, sensing and driver in one (the figures of README "Timing").
+    for (extra, layout) in [
+        (None, "every service a process"),
+        (Some("--in-process"), "sim, sensing and driver in one process"),
+    ] {
+        check_bench_cell(extra, layout);
+    }
+}
+
+/// Runs `comanip bench cell` briefly with `extra` and checks that every figure is there and consistent.
+fn check_bench_cell(extra: Option<&str>, layout: &str) {
     let out = std::process::Command::new(comanip_tests::comanip_bin())
         .env_remove("COMANIP_CONNECT")
         .env_remove("COMANIP_LISTEN")
         .env_remove("COMANIP_ZENOH_CONFIG")
         .args(["bench", "cell", "--seconds", "2", "--warmup", "1", "--json"])
+        .args(extra)
         .stdin(Stdio::null())
         .output()
         .expect("run comanip bench cell");
     assert!(
         out.status.success(),
-        "comanip bench cell failed: {}",
+        "comanip bench cell {extra:?} failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
     let text = String::from_utf8_lossy(&out.stdout);
-    eprintln!("bench cell: {text}");
+    eprintln!("bench cell {extra:?}: {text}");
     let report: serde_json::Value = serde_json::from_str(text.trim()).expect("one JSON object");
+    assert_eq!(report["layout"].as_str(), Some(layout), "{report}");
     assert!(report["raw_stamped_inline"].as_f64().unwrap() > 0.99, "{report}");
     for phase in ["idle", "busy"] {
         let p = &report[phase];

@@ -105,8 +105,13 @@ enum Which {
         #[arg(long)]
         burners: Option<usize>,
         /// Sensing and driver in one process (`comanip run sensing driver`), as on a cell PC.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "in_process")]
         colocate: bool,
+        /// Sensing and driver as threads of the bench's process, beside the sim (the robot's interface), as on
+        /// a cell PC whose robot and F/T interfaces live in the control process: no network hop on the
+        /// sensor-to-command path.
+        #[arg(long)]
+        in_process: bool,
         /// SCHED_FIFO priority (1-99) for the control path: the bench's router and sim, sensing and driver
         /// (needs root or CAP_SYS_NICE, and `chrt`); planner, intent, ergonomics and burners stay normal.
         #[arg(long, value_name = "PRIORITY")]
@@ -193,6 +198,7 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
             model,
             burners,
             colocate,
+            in_process,
             realtime,
         } => {
             let options = comanip_cell::CellBenchOptions {
@@ -202,6 +208,7 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
                 warmup_s: warmup,
                 burners,
                 colocate,
+                in_process,
                 realtime_priority: realtime,
                 ..comanip_cell::CellBenchOptions::new(std::env::current_exe()?)
             };

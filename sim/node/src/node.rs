@@ -151,7 +151,8 @@ pub struct SimReport {
     pub wall_s: f64,
     /// Commands received.
     pub commands: u64,
-    /// Steps for which the answering command came late (lockstep) or not at all.
+    /// Steps for which the answering command came late (lockstep: after the timeout; real time: not within
+    /// the period) or not at all.
     pub late_commands: u64,
     /// Commands the sim refused as invalid.
     pub rejected_commands: u64,
@@ -195,7 +196,12 @@ pub fn run_scenario(
     let mut stamp = Time::from_nanos(0);
     state_pub.put(&convert::robot_state(&sim.robot_state(), stamp, 0))?;
     while report.steps < steps && !shutdown.is_triggered() {
-        // The command answering the state at `stamp`: in lockstep wait for it, in real time take the newest.
+        // The command answering the state at `stamp`: in lockstep wait for it; in real time, as a robot's
+        // 1 kHz cycle does, wait for the next tick and take the newest that arrived in the period (draining
+        // before the wait gave the driver no time: the command of step k was applied two steps later).
+        if config.realtime {
+            pacer.wait();
+        }
         let deadline = Instant::now() + timeout;
         let mut answered = false;
         loop {
@@ -223,9 +229,10 @@ pub fn run_scenario(
         if !answered {
             report.late_commands += 1;
         }
-        if config.realtime {
-            pacer.wait();
-        } else if let Some(speed) = config.max_speed {
+        // (In real time, paced above.)
+        if !config.realtime
+            && let Some(speed) = config.max_speed
+        {
             let due = start + Duration::from_secs_f64(sim.time_s() / speed);
             if let Some(ahead) = due.checked_duration_since(Instant::now())
                 && ahead > Duration::from_millis(1)
