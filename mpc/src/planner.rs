@@ -9,7 +9,7 @@ use comanip_models::{
     h2_free_closed_form, step,
 };
 
-use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, MatMut, MatRef, Par};
 
 use crate::model::PlannerModel;
@@ -178,8 +178,8 @@ impl ResidualRows {
         self.count += 1;
     }
 
-    /// `P += J^T J` over the buffered rows (faer's blocked SIMD product; it replaces one rank-1 update per
-    /// residual), then empties the buffer.
+    /// `P += J^T J` over the buffered rows (faer's blocked SIMD product, one triangle; it replaces one rank-1
+    /// update per residual), then empties the buffer.
     fn flush(&mut self, qp: &mut DenseQp) {
         let (nz, ld, rows) = (self.nz, qp.ld, self.count);
         if rows == 0 || nz == 0 {
@@ -190,7 +190,18 @@ impl ResidualRows {
         let jt =
             MatRef::from_column_major_slice_with_stride(&self.rows[..(rows - 1) * nz + nz], nz, rows, nz);
         let p = MatMut::from_column_major_slice_with_stride_mut(&mut qp.p[..(nz - 1) * ld + nz], nz, nz, ld);
-        matmul(p, Accum::Add, jt, jt.transpose(), 1.0, Par::Seq);
+        // Only P's lower triangle (row-major; the upper one column-major) is read: `build_qp` mirrors it.
+        triangular::matmul(
+            p,
+            BlockStructure::TriangularUpper,
+            Accum::Add,
+            jt,
+            BlockStructure::Rectangular,
+            jt.transpose(),
+            BlockStructure::Rectangular,
+            1.0,
+            Par::Seq,
+        );
         self.count = 0;
     }
 }
