@@ -17,6 +17,10 @@ command -v openssl >/dev/null 2>&1 || need_apt+=(openssl)
 if command -v docker >/dev/null 2>&1 && ! command -v docker-compose >/dev/null 2>&1; then
     need_apt+=(docker-compose)
 fi
+# The independent readers (scripts/python-checks.sh) run in a private virtualenv: python3 with venv and
+# ensurepip (Debian splits them into python3-venv).
+command -v python3 >/dev/null 2>&1 || need_apt+=(python3)
+python3 -c "import ensurepip, venv" >/dev/null 2>&1 || need_apt+=(python3-venv)
 # `nice` (coreutils) is used by `comanip bench bus`; it is always there on Debian.
 
 if [ ${#need_apt[@]} -gt 0 ]; then
