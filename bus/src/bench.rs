@@ -521,6 +521,8 @@ pub fn serve_udp_echo() -> std::io::Result<SocketAddr> {
 /// The pinging end of a raw UDP round trip against a [`serve_udp_echo`]: no middleware, one socket each side.
 pub struct UdpPinger {
     socket: UdpSocket,
+    /// The receive buffer, kept between pings (grown to the largest payload seen).
+    buffer: std::cell::RefCell<Vec<u8>>,
 }
 
 impl UdpPinger {
@@ -528,14 +530,20 @@ impl UdpPinger {
     pub fn new(echo: SocketAddr) -> std::io::Result<Self> {
         let socket = UdpSocket::bind((Ipv4Addr::LOCALHOST, 0))?;
         socket.connect(echo)?;
-        Ok(Self { socket })
+        Ok(Self {
+            socket,
+            buffer: std::cell::RefCell::new(Vec::new()),
+        })
     }
 
     /// One datagram out and back: the time from before the `send` to the pinging thread's return from the
     /// blocking `recv` of the matching echo (as many thread wake-ups as a zenoh [`Wait::Block`] round trip: the
     /// echo thread's and this one's). None when none came in `timeout`.
     pub fn round_trip(&self, payload: &[u8], timeout: Duration) -> Option<Duration> {
-        let mut buffer = vec![0u8; payload.len() + 1];
+        let mut buffer = self.buffer.borrow_mut();
+        if buffer.len() < payload.len() + 1 {
+            buffer.resize(payload.len() + 1, 0);
+        }
         self.socket.set_read_timeout(Some(timeout)).ok()?;
         let start = Instant::now();
         self.socket.send(payload).ok()?;
