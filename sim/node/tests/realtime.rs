@@ -29,7 +29,7 @@ fn a_prompt_controller_is_never_late_in_real_time() {
                 let state = r.message;
                 let command = RobotCommand {
                     header: state.header.clone(),
-                    pose: state.pose.clone(),
+                    pose: state.pose,
                     sequence: state.sequence,
                     ..RobotCommand::default()
                 };
