@@ -83,6 +83,8 @@ pub struct Summary {
     pub driver_ticks: u64,
     /// Ticks on which a driver limit clipped the command.
     pub limit_hits: u64,
+    /// Driver ticks whose wait for the wrench of their state's instant ran out.
+    pub wrench_late: u64,
     /// The driver's loop timing over the run: each percentile the median over the driver's status windows in
     /// which it ticked on robot states (not idle, not stopped); `period_max_us` the longest period of those
     /// windows and `overruns` the run's total.
@@ -266,6 +268,7 @@ impl Monitor {
             g.s.plans_rejected = m.plans_rejected;
             g.s.driver_ticks = m.ticks;
             g.s.limit_hits = m.limit_hits;
+            g.s.wrench_late = m.wrench_late;
             g.s.loop_timing.overruns = m.timing.overruns;
             if !matches!(m.mode, DriverMode::Idle | DriverMode::Stopped) && m.timing.period_p50_us > 0.0 {
                 g.loop_windows.push(m.timing);
@@ -373,12 +376,13 @@ impl std::fmt::Display for Summary {
         writeln!(
             f,
             "driver                {} ticks, mode {}, reports idle/mpc/fallback/hold/stopped {:?}, \
-             {} plans rejected, {} limit hits",
+             {} plans rejected, {} limit hits, {} ticks without the wrench of their instant",
             self.driver_ticks,
             self.driver_mode,
             self.driver_mode_reports,
             self.plans_rejected,
-            self.limit_hits
+            self.limit_hits,
+            self.wrench_late
         )?;
         writeln!(
             f,

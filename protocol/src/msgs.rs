@@ -491,6 +491,10 @@ pub struct DriverStatus {
     pub state_stale: u64,
     /// Ticks on which a limit (force, velocity, workspace, rate) clipped the command.
     pub limit_hits: u64,
+    /// Ticks whose bounded wait for the wrench of their state's instant (`timing.wrench_sync_s`) ran out, so
+    /// they used an older wrench (or none yet); the fault `wrench_late` says it happened in the last status
+    /// period.
+    pub wrench_late: u64,
     /// Loop period statistics.
     pub timing: LoopTiming,
 }

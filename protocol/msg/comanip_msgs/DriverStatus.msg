@@ -22,4 +22,6 @@ uint64[] reject_counts
 uint64 wrench_stale
 uint64 state_stale
 uint64 limit_hits
+# Ticks whose bounded wait for the wrench of their state's instant ran out (an older wrench, or none, was used).
+uint64 wrench_late
 LoopTiming timing

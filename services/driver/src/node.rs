@@ -254,15 +254,16 @@ fn fill(msg: &mut RobotCommand, command: &Command) {
     msg.sequence += 1;
 }
 
-/// The `DriverStatus` message for a snapshot (allocates: status thread only). `wrench_late_in_window`: some
-/// tick of the window waited `timing.wrench_sync_s` in vain for the wrench of its instant (fault
-/// `wrench_late`).
+/// The `DriverStatus` message for a snapshot (allocates: status thread only). `wrench_late_in_window`: ticks
+/// of the window that waited `timing.wrench_sync_s` in vain for the wrench of their instant (fault
+/// `wrench_late` when any did); `wrench_late_total`: such ticks since start.
 pub fn status_message(
     snapshot: &DriverSnapshot,
     timing: LoopTiming,
     plan_decode_rejects: u64,
     wrench_decode_rejects_in_window: bool,
-    wrench_late_in_window: bool,
+    wrench_late_in_window: u64,
+    wrench_late_total: u64,
 ) -> DriverStatus {
     let mut faults: Vec<String> = FAULT_NAMES
         .iter()
@@ -273,7 +274,7 @@ pub fn status_message(
     if wrench_decode_rejects_in_window {
         faults.push("wrench_decode_rejected".to_owned());
     }
-    if wrench_late_in_window {
+    if wrench_late_in_window > 0 {
         faults.push("wrench_late".to_owned());
     }
     let mut reject_counts = snapshot.reject_counts;
@@ -294,6 +295,7 @@ pub fn status_message(
         wrench_stale: snapshot.wrench_stale + snapshot.wrench_invalid,
         state_stale: snapshot.state_stale,
         limit_hits: snapshot.limit_hits,
+        wrench_late: wrench_late_total,
         timing,
     }
 }
@@ -354,17 +356,22 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
             .name("driver-status".into())
             .spawn_scoped(scope, || {
                 let mut last_wrench_rejects = 0;
+                // Every report's window count reaches this thread once (the loop keeps counting until one is
+                // posted), so their sum is the total.
+                let mut wrench_late_total = 0u64;
                 while !shutdown.is_triggered() {
                     let Some(report) = status.take_within(Duration::from_millis(50)) else {
                         continue;
                     };
                     let wrench_rejects = wrench_stats.snapshot().rejected;
+                    wrench_late_total += report.wrench_late;
                     let msg = status_message(
                         &report.snapshot,
                         report.timing,
                         plan_stats.snapshot().rejected,
                         wrench_rejects > last_wrench_rejects,
-                        report.wrench_late > 0,
+                        report.wrench_late,
+                        wrench_late_total,
                     );
                     last_wrench_rejects = wrench_rejects;
                     // A failed status put is not worth stopping the driver for; the next one may pass.

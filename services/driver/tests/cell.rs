@@ -35,6 +35,9 @@ struct Cell {
     last: Option<SimOutput>,
     /// Steps whose raw sample is replaced by a NaN payload.
     poison_ft: std::ops::Range<u64>,
+    /// Steps with no raw sample; instead the harness publishes a compensated wrench stamped 2 ms before the
+    /// state (fresh, but never the wrench of the state's instant).
+    lagging_wrench: std::ops::Range<u64>,
     /// Steps after which the harness waits for a driver status of that step, so the status log resolves the
     /// mode to a step.
     sync_status: std::ops::Range<u64>,
@@ -114,6 +117,7 @@ impl Cell {
             missed_commands: 0,
             last: None,
             poison_ft: 0..0,
+            lagging_wrench: 0..0,
             sync_status: 0..0,
         };
         // Let both nodes declare their subscriptions before the first sample.
@@ -127,6 +131,13 @@ impl Cell {
         let t = out.time_ns();
         if self.poison_ft.contains(&out.step) {
             self.ft_raw.put(&nan_wrench_payload(t)).expect("put");
+        } else if self.lagging_wrench.contains(&out.step) {
+            let old = WrenchStamped {
+                header: Header::new(Time::from_nanos(t.saturating_sub(2_000_000)), "base"),
+                wrench: Wrench::default(),
+            };
+            let bytes = comanip_protocol::encode(&old).expect("valid");
+            self.wrench_raw.put(&bytes).expect("put");
         } else {
             let raw = WrenchStamped {
                 header: Header::new(Time::from_nanos(t), "sensor"),
@@ -481,4 +492,45 @@ fn silent_robot_state_stops_the_driver_and_it_resumes() {
         stopped_again.is_empty(),
         "stopped while states kept coming: {stopped_again:?}"
     );
+}
+
+#[test]
+fn ticks_whose_wrench_never_comes_are_counted_late() {
+    let mut cell = Cell::start("contact-soft", fast_status());
+    cell.run_for(0.3);
+    let start = cell.now_ns() / 1_000_000 + 1;
+    cell.lagging_wrench = start..start + 200;
+    cell.run_for(0.2);
+    let end_ns = cell.now_ns();
+    cell.drain_statuses(Duration::from_millis(20));
+    let log = cell.stop();
+    let before = log
+        .iter()
+        .filter(|s| s.header.stamp.as_nanos() < start * 1_000_000)
+        .map(|s| s.wrench_late)
+        .max()
+        .unwrap_or(0);
+    let last = log
+        .iter()
+        .filter(|s| s.header.stamp.as_nanos() <= end_ns)
+        .last()
+        .expect("statuses");
+    eprintln!(
+        "wrench_late: {before} before the lagging wrench, {} at its end",
+        last.wrench_late
+    );
+    // Each of the 200 ticks waited timing.wrench_sync_s for a wrench of its instant that never came.
+    assert!(
+        last.wrench_late - before >= 180,
+        "{} late ticks counted over 200 (from {before})",
+        last.wrench_late - before
+    );
+    assert!(
+        log.iter()
+            .filter(|s| s.header.stamp.as_nanos() > start * 1_000_000)
+            .any(|s| s.faults.iter().any(|f| f == "wrench_late")),
+        "no wrench_late fault reported"
+    );
+    // A count, never going down.
+    assert!(log.windows(2).all(|w| w[1].wrench_late >= w[0].wrench_late));
 }
