@@ -512,8 +512,8 @@ fn ticks_whose_wrench_never_comes_are_counted_late() {
         .unwrap_or(0);
     let last = log
         .iter()
-        .filter(|s| s.header.stamp.as_nanos() <= end_ns)
-        .last()
+        .rev()
+        .find(|s| s.header.stamp.as_nanos() <= end_ns)
         .expect("statuses");
     eprintln!(
         "wrench_late: {before} before the lagging wrench, {} at its end",
