@@ -647,25 +647,15 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
     let control_shutdown = Shutdown::new();
     let mut control_threads = Vec::new();
     if options.in_process {
+        // The same thread helper as `comanip demo`'s cell.
         let (b, s) = (bus.clone(), control_shutdown.clone());
-        control_threads.push(
-            std::thread::Builder::new()
-                .name("bench-cell-sensing".into())
-                .spawn(move || {
-                    comanip_sensing::run(&b, &comanip_sensing::Config::default(), &s)
-                        .map_err(|e| e.to_string())
-                })
-                .map_err(io("starting the sensing thread"))?,
-        );
+        crate::cell::spawn(&mut control_threads, "sensing", move || {
+            comanip_sensing::run(&b, &comanip_sensing::Config::default(), &s).map_err(|e| e.to_string())
+        });
         let (b, s) = (bus.clone(), control_shutdown.clone());
-        control_threads.push(
-            std::thread::Builder::new()
-                .name("bench-cell-driver".into())
-                .spawn(move || {
-                    comanip_driver::run(&b, &comanip_driver::Config::default(), &s).map_err(|e| e.to_string())
-                })
-                .map_err(io("starting the driver thread"))?,
-        );
+        crate::cell::spawn(&mut control_threads, "driver", move || {
+            comanip_driver::run(&b, &comanip_driver::Config::default(), &s).map_err(|e| e.to_string())
+        });
     }
     // Stops the in-process services however this function returns.
     let _stop_control = StopOnDrop(control_shutdown.clone());
@@ -677,7 +667,7 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
         }
         if Instant::now() > ready_by
             || children.0.iter_mut().any(|c| matches!(c.try_wait(), Ok(Some(_))))
-            || control_threads.iter().any(|t| t.is_finished())
+            || control_threads.iter().any(|(_, t)| t.is_finished())
         {
             return Err(CellBenchError::Service(format!(
                 "services not all up within 30 s (alive {alive:?}); logs:\n{}",
@@ -808,11 +798,11 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
     }
     drop(children);
     control_shutdown.trigger();
-    for t in control_threads {
+    for (name, t) in control_threads {
         match t.join() {
             Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(CellBenchError::Service(format!("in-process service: {e}"))),
-            Err(_) => return Err(CellBenchError::Service("an in-process service panicked".into())),
+            Ok(Err(e)) => return Err(CellBenchError::Service(format!("in-process {name}: {e}"))),
+            Err(_) => return Err(CellBenchError::Service(format!("in-process {name} panicked"))),
         }
     }
     if sim_report.steps < busy.end as u64 {

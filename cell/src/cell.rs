@@ -74,9 +74,12 @@ pub struct CellReport {
     pub wall_s: f64,
 }
 
-type Handle = (&'static str, JoinHandle<Result<(), String>>);
+/// A service thread and its name.
+pub(crate) type Handle = (&'static str, JoinHandle<Result<(), String>>);
 
-fn spawn<F>(handles: &mut Vec<Handle>, name: &'static str, f: F)
+/// Starts `f` on a thread named `name` and adds it to `handles`; a thread that cannot start is recorded as
+/// one that failed at once.
+pub(crate) fn spawn<F>(handles: &mut Vec<Handle>, name: &'static str, f: F)
 where
     F: FnOnce() -> Result<(), String> + Send + 'static,
 {
