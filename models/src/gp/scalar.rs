@@ -307,7 +307,7 @@ impl ScalarGp {
 
         // Eq. 2 variance: sf2 - k^T K_y^-1 k; d/dx = -2 sum_i (K_y^-1 k)_i dk_i/dx = 2 sum_i w_i k_i q_i.
         let variance = pulp::WithSimd::with_simd(
-            KernelQuadratic::<D> {
+            KernelQuadratic::<D, M> {
                 k_inv: &self.k_inv,
                 k: kv,
                 inputs_by_axis: &self.inputs_by_axis,
@@ -352,15 +352,15 @@ impl<const D: usize, const M: usize> pulp::WithSimd for PredictRow<'_, '_, D, M>
     }
 }
 
-/// `k^T K_y^-1 k` and its gradient `2 sum_i w_i k_i q_i` with `w = K_y^-1 k` (row-major, M x M), the O(M^2)
-/// part of a prediction. Run through pulp's runtime
-/// dispatch so it uses AVX2/AVX-512 FMA where the CPU has them (the workspace builds for baseline x86-64);
+/// `k^T K_y^-1 k` and its gradient `2 sum_i w_i k_i q_i` with `w = K_y^-1 k` (row-major, m x m for m training
+/// points), the O(m^2) part of a prediction; `M` is the stack buffer's size (>= m). Inside pulp's runtime
+/// dispatch, so it uses AVX2/AVX-512 FMA where the CPU has them (the workspace builds for baseline x86-64);
 /// summation order, hence the last bits, depend on the vector width, but never between two calls on one
 /// machine.
-struct KernelQuadratic<'a, const D: usize> {
+struct KernelQuadratic<'a, const D: usize, const M: usize> {
     k_inv: &'a [f64],
     k: &'a [f64],
-    /// Training inputs by axis (`D x M`).
+    /// Training inputs by axis (`D x m`).
     inputs_by_axis: &'a [f64],
     x: [f64; D],
     inv_l2: [f64; D],
@@ -372,7 +372,7 @@ struct Quadratic<const D: usize> {
     grad: [f64; D],
 }
 
-impl<const D: usize> pulp::WithSimd for KernelQuadratic<'_, D> {
+impl<const D: usize, const M: usize> pulp::WithSimd for KernelQuadratic<'_, D, M> {
     type Output = Quadratic<D>;
 
     #[inline(always)]
@@ -383,12 +383,13 @@ impl<const D: usize> pulp::WithSimd for KernelQuadratic<'_, D> {
             quad: 0.0,
             grad: [0.0; D],
         };
-        if m == 0 || m > MAX_TRAINING_POINTS {
+        if m == 0 || m > M {
             return out;
         }
         // w = K_y^-1 k as a sum of columns (K_y^-1 is symmetric: column j = row j), four at a time, so w stays
         // in vector registers and no row needs a horizontal sum.
-        let mut wbuf = [0.0f64; MAX_TRAINING_POINTS];
+        // Sized like the kernel buffer (M >= m by the caller's dispatch), not for the largest model.
+        let mut wbuf = [0.0f64; M];
         let w = &mut wbuf[..m];
         let mut rows = self.k_inv.chunks_exact(m).zip(self.k);
         while let (Some((r0, k0)), Some((r1, k1)), Some((r2, k2)), Some((r3, k3))) =
