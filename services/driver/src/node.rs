@@ -223,6 +223,9 @@ struct StatusReport {
     timing: LoopTiming,
     /// Ticks in the window whose wrench-sync wait ended without the wrench of their instant.
     wrench_late: u64,
+    /// Such ticks since start (counted here: the queue drops its oldest report when the status thread lags,
+    /// so a sum of the windows would not be the total).
+    wrench_late_total: u64,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -356,22 +359,18 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
             .name("driver-status".into())
             .spawn_scoped(scope, || {
                 let mut last_wrench_rejects = 0;
-                // Every report's window count reaches this thread once (the loop keeps counting until one is
-                // posted), so their sum is the total.
-                let mut wrench_late_total = 0u64;
                 while !shutdown.is_triggered() {
                     let Some(report) = status.take_within(Duration::from_millis(50)) else {
                         continue;
                     };
                     let wrench_rejects = wrench_stats.snapshot().rejected;
-                    wrench_late_total += report.wrench_late;
                     let msg = status_message(
                         &report.snapshot,
                         report.timing,
                         plan_stats.snapshot().rejected,
                         wrench_rejects > last_wrench_rejects,
                         report.wrench_late,
-                        wrench_late_total,
+                        report.wrench_late_total,
                     );
                     last_wrench_rejects = wrench_rejects;
                     // A failed status put is not worth stopping the driver for; the next one may pass.
@@ -430,6 +429,7 @@ fn control_loop(
     let budget_ns = (config.timing.compute_budget_us * 1e3) as u64;
     let wrench_sync = Duration::from_secs_f64(config.timing.wrench_sync_s);
     let mut wrench_late = 0u64;
+    let mut wrench_late_total = 0u64;
     let mut seen_state = false;
     let mut last_start: Option<Instant> = None;
     let mut last_status = Instant::now();
@@ -448,6 +448,7 @@ fn control_loop(
                     snapshot: driver.snapshot(),
                     timing: stats.report(),
                     wrench_late,
+                    wrench_late_total,
                 });
                 wrench_late = 0;
             }
@@ -472,6 +473,7 @@ fn control_loop(
             wrench = latest;
             if timed_out {
                 wrench_late += 1;
+                wrench_late_total += 1;
             }
         }
         let compute_start = Instant::now();
@@ -506,6 +508,7 @@ fn control_loop(
                 snapshot: driver.snapshot(),
                 timing: stats.report(),
                 wrench_late,
+                wrench_late_total,
             })
         {
             last_status = Instant::now();
