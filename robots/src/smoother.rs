@@ -1,0 +1,342 @@
+//! The last stage before the arm: the driver's commanded pose, smoothed so the Cartesian velocity, acceleration
+//! and jerk the arm is asked for stay within [`Smoothing`]'s limits (each at most Franka's), and a cycle without
+//! a command answered by braking along the last motion instead of a step. Pure: no I/O, no clock (one call per
+//! 1 ms robot cycle), no allocation.
+//!
+//! The limiter is libfranka's `limitRate` for Cartesian poses (franka-rs's port, [`franka::limit_rate_cartesian_pose`]):
+//! from the last commanded pose, twist and acceleration it bounds the jerk, then the acceleration, then the
+//! twist the new pose implies. The driver's own limiter already bounds the commanded speed and acceleration
+//! (`limits.max_velocity_m_s`, `max_acceleration_m_s2`); what it does not bound is jerk (its acceleration may
+//! step within one tick), and a cell PC missing a command must not make the pose stop dead. Both are this stage's.
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+use crate::config::Smoothing;
+
+/// The robot cycle, s (the FCI's 1 kHz).
+pub const CYCLE_S: f64 = 1e-3;
+
+/// What [`Smoother::step`] did this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// The pose to command, column-major `O_T_EE`.
+    pub pose: [f64; 16],
+    /// The limiter changed the requested pose (by more than 1 um or 1 urad).
+    pub limited: bool,
+    /// No command was given: the pose brakes along the last twist.
+    pub extrapolated: bool,
+}
+
+/// The smoother's state: the last commanded pose and its twist and acceleration (finite differences over one
+/// cycle, as the FCI judges them).
+#[derive(Debug, Clone)]
+pub struct Smoother {
+    limits: Smoothing,
+    pose: [f64; 16],
+    twist: [f64; 6],
+    accel: [f64; 6],
+    max_jerk: f64,
+    max_accel: f64,
+    max_speed: f64,
+}
+
+fn rotation(m: &[f64; 16]) -> Matrix3<f64> {
+    Matrix3::new(m[0], m[4], m[8], m[1], m[5], m[9], m[2], m[6], m[10])
+}
+
+fn translation(m: &[f64; 16]) -> Vector3<f64> {
+    Vector3::new(m[12], m[13], m[14])
+}
+
+fn norm3(v: &[f64]) -> f64 {
+    v.iter().take(3).map(|x| x * x).sum::<f64>().sqrt()
+}
+
+fn compose(r: &Matrix3<f64>, p: &Vector3<f64>) -> [f64; 16] {
+    let mut m = [0.0; 16];
+    for col in 0..3 {
+        for row in 0..3 {
+            m[col * 4 + row] = r[(row, col)];
+        }
+    }
+    m[12] = p[0];
+    m[13] = p[1];
+    m[14] = p[2];
+    m[15] = 1.0;
+    m
+}
+
+/// `v` shortened by `step` (never reversed).
+fn brake(v: Vector3<f64>, step: f64) -> Vector3<f64> {
+    let n = v.norm();
+    if n <= step || n == 0.0 {
+        Vector3::zeros()
+    } else {
+        v * ((n - step) / n)
+    }
+}
+
+impl Smoother {
+    /// A smoother with `limits`, at rest at the identity pose until [`Smoother::reset`].
+    pub fn new(limits: &Smoothing) -> Self {
+        let mut pose = [0.0; 16];
+        for i in 0..4 {
+            pose[i * 5] = 1.0;
+        }
+        Self {
+            limits: limits.clone(),
+            pose,
+            twist: [0.0; 6],
+            accel: [0.0; 6],
+            max_jerk: 0.0,
+            max_accel: 0.0,
+            max_speed: 0.0,
+        }
+    }
+
+    /// Starts from `pose` at rest (the start of a motion: the robot's own reference).
+    pub fn reset(&mut self, pose: &[f64; 16]) {
+        self.pose = *pose;
+        self.twist = [0.0; 6];
+        self.accel = [0.0; 6];
+    }
+
+    /// The last commanded pose.
+    pub fn pose(&self) -> &[f64; 16] {
+        &self.pose
+    }
+
+    /// The last commanded twist (linear then angular, base frame).
+    pub fn twist(&self) -> [f64; 6] {
+        self.twist
+    }
+
+    /// Whether the last command is at rest: speed below 0.1 mm/s and 1 mrad/s, acceleration below 1 mm/s^2.
+    pub fn at_rest(&self) -> bool {
+        norm3(&self.twist[..3]) < 1e-4 && norm3(&self.twist[3..]) < 1e-3 && norm3(&self.accel[..3]) < 1e-3
+    }
+
+    /// Largest translational speed (m/s), acceleration (m/s^2) and jerk (m/s^3) commanded since construction.
+    pub fn peaks(&self) -> [f64; 3] {
+        [self.max_speed, self.max_accel, self.max_jerk]
+    }
+
+    /// The pose one cycle on along the last twist, braked at the acceleration limit.
+    fn braking_target(&self) -> [f64; 16] {
+        let l = &self.limits;
+        let v = brake(
+            Vector3::new(self.twist[0], self.twist[1], self.twist[2]),
+            l.max_acceleration_m_s2 * CYCLE_S,
+        );
+        let w = brake(
+            Vector3::new(self.twist[3], self.twist[4], self.twist[5]),
+            l.max_angular_acceleration_rad_s2 * CYCLE_S,
+        );
+        let r = Rotation3::new(w * CYCLE_S).into_inner() * rotation(&self.pose);
+        compose(&r, &(translation(&self.pose) + v * CYCLE_S))
+    }
+
+    /// The pose to ask the limiter for, given the driver's pose `target` and twist `feed_forward`.
+    ///
+    /// While the driver's pose continues the last command (the normal case: it integrates its own velocity) this
+    /// is the driver's pose itself. After a gap (the driver restarted from the measured pose, or its commands were
+    /// missing for a while) the velocity asked for is the feed-forward plus a correction towards the pose whose
+    /// speed is capped at `sqrt(a d)` for the remaining distance `d` (half the acceleration limit's braking
+    /// curve), so the gap closes without the overshoot and ringing a raw step into `limitRate` makes.
+    fn tracking_target(&self, target: &[f64; 16], feed_forward: &[f64; 6]) -> [f64; 16] {
+        let l = &self.limits;
+        let v_ff = Vector3::new(feed_forward[0], feed_forward[1], feed_forward[2]);
+        let w_ff = Vector3::new(feed_forward[3], feed_forward[4], feed_forward[5]);
+        let p_last = translation(&self.pose);
+        let r_last = rotation(&self.pose);
+        // The gap beyond what the feed-forward covers this cycle.
+        let e = translation(target) - (p_last + v_ff * CYCLE_S);
+        let r_pred = Rotation3::new(w_ff * CYCLE_S).into_inner() * r_last;
+        let e_rot = Rotation3::from_matrix_unchecked(rotation(target) * r_pred.transpose()).scaled_axis();
+        if e.norm() < 1e-7 && e_rot.norm() < 1e-7 {
+            return *target;
+        }
+        let correct = |gap: Vector3<f64>, a: f64| -> Vector3<f64> {
+            let d = gap.norm();
+            if d == 0.0 {
+                return gap;
+            }
+            let speed = (d / CYCLE_S).min((a * d).sqrt());
+            gap * (speed / d)
+        };
+        let v = v_ff + correct(e, l.max_acceleration_m_s2);
+        let w = w_ff + correct(e_rot, l.max_angular_acceleration_rad_s2);
+        let r = Rotation3::new(w * CYCLE_S).into_inner() * r_last;
+        compose(&r, &(p_last + v * CYCLE_S))
+    }
+
+    /// One cycle: `target` is the driver's pose for it (column-major `O_T_EE`) and its feed-forward twist (linear
+    /// then angular, base frame), `None` when its command did not come in time (then the last motion brakes). A
+    /// non-finite or non-rigid target is treated as none.
+    pub fn step(&mut self, target: Option<(&[f64; 16], &[f64; 6])>) -> Step {
+        let l = &self.limits;
+        let valid = target.filter(|(t, v)| t.iter().chain(v.iter()).all(|x| x.is_finite()));
+        let extrapolated = valid.is_none();
+        let requested = match valid {
+            Some((t, v)) => self.tracking_target(t, v),
+            None => self.braking_target(),
+        };
+        let limited_pose = franka::limit_rate_cartesian_pose(
+            l.max_velocity_m_s,
+            l.max_acceleration_m_s2,
+            l.max_jerk_m_s3,
+            l.max_angular_velocity_rad_s,
+            l.max_angular_acceleration_rad_s2,
+            l.max_angular_jerk_rad_s3,
+            &requested,
+            &self.pose,
+            &self.twist,
+            &self.accel,
+        );
+        let (pose, extrapolated) = match limited_pose {
+            Ok(p) => (p, extrapolated),
+            // Not a rigid transform: brake instead (that target is always rigid).
+            Err(_) => {
+                let braking = self.braking_target();
+                let p = franka::limit_rate_cartesian_pose(
+                    l.max_velocity_m_s,
+                    l.max_acceleration_m_s2,
+                    l.max_jerk_m_s3,
+                    l.max_angular_velocity_rad_s,
+                    l.max_angular_acceleration_rad_s2,
+                    l.max_angular_jerk_rad_s3,
+                    &braking,
+                    &self.pose,
+                    &self.twist,
+                    &self.accel,
+                )
+                .unwrap_or(self.pose);
+                (p, true)
+            }
+        };
+        // Compared with what the driver asked for, not with the tracking target.
+        let asked = valid.map_or(requested, |(t, _)| *t);
+        let limited = !extrapolated && {
+            let dp = (translation(&pose) - translation(&asked)).norm();
+            let dr = Rotation3::from_matrix_unchecked(rotation(&pose) * rotation(&asked).transpose())
+                .scaled_axis()
+                .norm();
+            dp > 1e-6 || dr > 1e-6
+        };
+        let v = (translation(&pose) - translation(&self.pose)) / CYCLE_S;
+        let w = Rotation3::from_matrix_unchecked(rotation(&pose) * rotation(&self.pose).transpose())
+            .scaled_axis()
+            / CYCLE_S;
+        let twist = [v[0], v[1], v[2], w[0], w[1], w[2]];
+        let accel: [f64; 6] = std::array::from_fn(|i| (twist[i] - self.twist[i]) / CYCLE_S);
+        let jerk: [f64; 3] = std::array::from_fn(|i| (accel[i] - self.accel[i]) / CYCLE_S);
+        self.max_speed = self.max_speed.max(norm3(&twist));
+        self.max_accel = self.max_accel.max(norm3(&accel));
+        self.max_jerk = self.max_jerk.max(norm3(&jerk));
+        self.pose = pose;
+        self.twist = twist;
+        self.accel = accel;
+        Step {
+            pose,
+            limited,
+            extrapolated,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::convert::matrix_from_pose;
+
+    fn down(x: f64) -> [f64; 16] {
+        matrix_from_pose([x, 0.0, 0.5], [1.0, 0.0, 0.0, 0.0])
+    }
+
+    #[test]
+    fn a_smooth_command_passes_unchanged() {
+        let mut s = Smoother::new(&Smoothing::default());
+        s.reset(&down(0.3));
+        // 5 mm/s^2 ramp: far inside every limit.
+        let mut limited = 0;
+        for k in 1..=1000 {
+            let t = k as f64 * CYCLE_S;
+            let step = s.step(Some((
+                &down(0.3 + 0.5 * 0.005 * t * t),
+                &[0.005 * t, 0.0, 0.0, 0.0, 0.0, 0.0],
+            )));
+            limited += usize::from(step.limited);
+            assert!((step.pose[12] - (0.3 + 0.5 * 0.005 * t * t)).abs() < 1e-9);
+        }
+        assert_eq!(limited, 0);
+    }
+
+    #[test]
+    fn a_jump_is_spread_within_the_limits() {
+        let limits = Smoothing::default();
+        let mut s = Smoother::new(&limits);
+        s.reset(&down(0.3));
+        // The driver restarts 5 mm away: a step the arm must never see.
+        let mut limited = 0;
+        for _ in 0..2000 {
+            limited += usize::from(s.step(Some((&down(0.305), &[0.0; 6]))).limited);
+        }
+        let [v, a, j] = s.peaks();
+        assert!(
+            limited > 10,
+            "the step was limited over several cycles: {limited}"
+        );
+        assert!(v <= limits.max_velocity_m_s * 1.001, "speed {v}");
+        assert!(a <= limits.max_acceleration_m_s2 * 1.001, "acceleration {a}");
+        assert!(j <= limits.max_jerk_m_s3 * 1.001, "jerk {j}");
+        assert!(
+            (s.pose()[12] - 0.305).abs() < 1e-4,
+            "and it arrives: {}",
+            s.pose()[12]
+        );
+    }
+
+    #[test]
+    fn without_commands_the_motion_brakes_to_rest_within_the_limits() {
+        let limits = Smoothing::default();
+        let mut s = Smoother::new(&limits);
+        s.reset(&down(0.3));
+        // 0.2 m/s along x, reached smoothly.
+        let mut x = 0.3;
+        let mut v = 0.0;
+        for _ in 0..500 {
+            v = f64::min(v + 1.0 * CYCLE_S, 0.2);
+            x += v * CYCLE_S;
+            s.step(Some((&down(x), &[v, 0.0, 0.0, 0.0, 0.0, 0.0])));
+        }
+        let before = s.pose()[12];
+        let mut steps = 0;
+        while !s.at_rest() && steps < 5000 {
+            assert!(s.step(None).extrapolated);
+            steps += 1;
+        }
+        assert!(s.at_rest(), "at rest after {steps} cycles");
+        // v^2 / 2a = 0.04 / 8 = 5 mm at 4 m/s^2, a little more with the jerk ramp.
+        let travel = s.pose()[12] - before;
+        assert!(travel > 0.004 && travel < 0.01, "braking distance {travel}");
+        let [_, a, j] = s.peaks();
+        assert!(
+            a <= limits.max_acceleration_m_s2 * 1.001 && j <= limits.max_jerk_m_s3 * 1.001,
+            "{a} {j}"
+        );
+    }
+
+    #[test]
+    fn a_non_finite_target_is_never_commanded() {
+        let mut s = Smoother::new(&Smoothing::default());
+        s.reset(&down(0.3));
+        let mut bad = down(0.3);
+        bad[12] = f64::NAN;
+        let step = s.step(Some((&bad, &[0.0; 6])));
+        assert!(step.extrapolated && step.pose.iter().all(|v| v.is_finite()));
+        let mut skewed = down(0.3);
+        skewed[0] = 3.0; // not a rotation
+        let step = s.step(Some((&skewed, &[0.0; 6])));
+        assert!(step.extrapolated && (step.pose[0] - 1.0).abs() < 1e-12);
+    }
+}
