@@ -1,6 +1,7 @@
 //! Runs the planner benchmark: `cargo run --release -p comanip-mpc --example planner_bench [-- --json]
 //! [--analytic] [--clarabel] [--solves N] [--problem FILE] [--write-problem FILE] [--horizon H --dt S]
-//! [--mode converge|rti] [--row SUBSTRING] [--hinge-smoothing M]`.
+//! [--mode converge|rti] [--row SUBSTRING] [--hinge-smoothing M] [--problem-set hard] [--problem-filter TEXT]
+//! [--reference-every N] [--write-problem-set DIR]`.
 use comanip_mpc::{PlannerBenchSettings, QpBackend, SolveMode, builtin_problem, run_planner_benchmark};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -35,8 +36,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         settings.problem = Some(p);
     }
-    if let (Some(h), Some(dt)) = (arg("--horizon"), arg("--dt")) {
-        settings.configurations = vec![(h.parse()?, dt.parse()?)];
+    if let Some(dir) = arg("--write-problem-set") {
+        for p in comanip_mpc::hard_problems()? {
+            let name = p.description.split(':').next().unwrap_or("problem").to_string();
+            let path = std::path::Path::new(&dir).join(format!("{name}.json"));
+            comanip_mpc::write_problem(&path, &p)?;
+            println!("wrote {}", path.display());
+        }
+        return Ok(());
+    }
+    if arg("--problem-set").as_deref() == Some("hard") {
+        let filter = arg("--problem-filter");
+        settings.problems = comanip_mpc::hard_problems()?
+            .into_iter()
+            .filter(|p| filter.as_ref().is_none_or(|f| p.description.contains(f.as_str())))
+            .collect();
+    }
+    if let Some(h) = arg("--horizon") {
+        settings.horizon = Some(h.parse()?);
+    }
+    if let Some(dt) = arg("--dt") {
+        settings.dt = Some(dt.parse()?);
+    }
+    if let Some(r) = arg("--reference-every") {
+        settings.reference_every = r.parse()?;
     }
     match arg("--mode").as_deref() {
         Some("converge") => settings.modes = vec![SolveMode::Converge],

@@ -1,19 +1,35 @@
-//! The planner benchmark: the paper's Table 2 rows replayed along a trajectory into contact.
+//! The planner benchmark: the paper's Table 2 rows replayed along a trajectory into contact, on the built-in
+//! problem, a problem file or the hard set, with the objective of each plan against an exact-Hessian
+//! reference solve of the same state.
 use std::fmt;
 
 use serde::Serialize;
 
 use crate::model::PlannerModel;
-use crate::problem::{ProblemError, ProblemFile, builtin_problem, builtin_replay, run_replay};
+use crate::planner::{Planner, PlannerInput, SolveStatus};
+use crate::problem::{ProblemError, ProblemFile, builtin_problem, builtin_replay};
 use crate::settings::{HessianKind, PlannerSettings, SolveMode};
 
 /// Benchmark settings.
 #[derive(Debug, Clone)]
 pub struct PlannerBenchSettings {
-    /// The problem (models, base settings, replay); `None` = the built-in problem with fitted GPs.
+    /// The problem (models, base settings, replay); `None` = the built-in problem with fitted GPs (unless
+    /// `problems` is given).
     pub problem: Option<ProblemFile>,
-    /// `(horizon, dt)` configurations. Default (5, 0.045 s) and (20, 0.02 s).
+    /// Several problems, each run at its own horizon and step (e.g. [`crate::hard_problems`]); when not empty
+    /// it replaces `problem`.
+    pub problems: Vec<ProblemFile>,
+    /// `(horizon, dt)` configurations of the built-in problem. Default (5, 0.045 s) and (20, 0.02 s). A
+    /// problem file runs at its own `settings.horizon` and `settings.dt`.
     pub configurations: Vec<(usize, f64)>,
+    /// Overrides the horizon of every configuration and problem.
+    pub horizon: Option<usize>,
+    /// Overrides the step of every configuration and problem (s).
+    pub dt: Option<f64>,
+    /// Every `reference_every`-th solve of a row (the first included) is also solved by the reference: the
+    /// exact Hessian, up to 100 SQP iterations, started from the plan and from a cold start; the best of them
+    /// and the plan is the reference objective. 0 = no reference. Default 0.
+    pub reference_every: usize,
     /// Solves per row (consecutive replay records, warm-started). Default 200.
     pub solves: usize,
     /// Solve modes to run every row in. Default converge and real-time iteration.
@@ -37,6 +53,10 @@ impl Default for PlannerBenchSettings {
             row_filter: None,
             hessians: vec![HessianKind::GaussNewton],
             regenerate_replay: false,
+            problems: Vec::new(),
+            horizon: None,
+            dt: None,
+            reference_every: 0,
         }
     }
 }
@@ -44,6 +64,8 @@ impl Default for PlannerBenchSettings {
 /// One row of the report.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRow {
+    /// The problem (its description up to the first `:`).
+    pub problem: String,
     /// Feature (Table 2 row) name.
     pub feature: String,
     /// Solve mode (`converge` or `real_time_iteration`).
@@ -81,6 +103,16 @@ pub struct BenchRow {
     pub iteration_limit_share: f64,
     /// Number of failed solves.
     pub failed: usize,
+    /// Solves compared with the reference.
+    pub reference_solves: usize,
+    /// Share of the compared solves whose objective is within 1 % of the reference's (`None`: no reference).
+    pub objective_within_1pct_share: Option<f64>,
+    /// Median of the relative objective excess over the reference, `(J - J_ref) / J_ref`.
+    pub objective_excess_median: Option<f64>,
+    /// 95th percentile of the relative objective excess.
+    pub objective_excess_p95: Option<f64>,
+    /// Largest relative objective excess.
+    pub objective_excess_max: Option<f64>,
     /// The paper's rate for this row (Hz, Python + CasADi + IPOPT), for comparison.
     pub paper_rate_hz: Option<f64>,
 }
@@ -168,89 +200,225 @@ fn thread_cpu_ns() -> Option<u64> {
     text.split_whitespace().next()?.parse().ok()
 }
 
+/// Per-solve results of one row, with the reference comparison.
+struct RowRun {
+    times_ms: Vec<f64>,
+    sqp: Vec<f64>,
+    qp: Vec<f64>,
+    status: Vec<SolveStatus>,
+    objective: Vec<f64>,
+    excess: Vec<f64>,
+}
+
+/// Relative excess of `j` over the reference `j_ref` (both >= 0).
+fn relative_excess(j: f64, j_ref: f64) -> f64 {
+    (j - j_ref) / j_ref.abs().max(1e-9)
+}
+
+/// Solves the replay of `prob` in order with `model` and `s`, warm-started, feeding back the first-step
+/// impedance (as [`crate::run_replay`]); every `reference_every`-th solve is also solved by the reference.
+fn replay_row(
+    prob: &ProblemFile,
+    model: PlannerModel,
+    s: PlannerSettings,
+    reference_every: usize,
+) -> Result<RowRun, ProblemError> {
+    let dim = s.dim;
+    if prob.initial_mass.len() != dim || prob.initial_damping.len() != dim {
+        return Err(ProblemError::Invalid(format!(
+            "initial_mass/initial_damping need {dim} entries"
+        )));
+    }
+    let modes = model.modes();
+    let mut reference = if reference_every > 0 {
+        let mut r = s.clone();
+        r.solver.mode = SolveMode::Converge;
+        r.solver.hessian = HessianKind::Exact;
+        r.solver.max_iterations = 100;
+        Some(Planner::new(model.clone(), r)?)
+    } else {
+        None
+    };
+    let mut planner = Planner::new(model, s)?;
+    let (mut mass, mut damping) = (prob.initial_mass.clone(), prob.initial_damping.clone());
+    let n = prob.replay.len();
+    let mut out = RowRun {
+        times_ms: Vec::with_capacity(n),
+        sqp: Vec::with_capacity(n),
+        qp: Vec::with_capacity(n),
+        status: Vec::with_capacity(n),
+        objective: Vec::with_capacity(n),
+        excess: Vec::new(),
+    };
+    let mut belief = vec![0.0; modes];
+    for (i, rec) in prob.replay.iter().enumerate() {
+        if rec.belief.len() < modes {
+            return Err(ProblemError::Invalid(format!(
+                "replay[{i}].belief has {} entries, need {modes}",
+                rec.belief.len()
+            )));
+        }
+        belief.copy_from_slice(&rec.belief[..modes]);
+        if belief.iter().sum::<f64>() <= 0.0 {
+            belief.fill(1.0);
+        }
+        let input = PlannerInput {
+            pose: &rec.pose,
+            velocity: &rec.velocity,
+            belief: &belief,
+            mass: &mass,
+            damping: &damping,
+        };
+        let plan = planner.solve(&input)?;
+        out.times_ms.push(plan.solve_time_s * 1e3);
+        out.sqp.push(plan.sqp_iterations as f64);
+        out.qp.push(plan.qp_iterations as f64);
+        out.status.push(plan.status);
+        out.objective.push(plan.objective);
+        let next_mass = plan.mass_at(0).to_vec();
+        let next_damping = plan.damping_at(0).to_vec();
+        if let Some(r) = reference.as_mut()
+            && i % reference_every == 0
+        {
+            let z = planner.decision().to_vec();
+            let warm = r.solve_from(&input, &z)?.objective;
+            // The plan's objective on the reference's model (the problem's, without any planning aid).
+            let own = r.objective_of(&z);
+            r.reset();
+            let cold = r.solve(&input)?.objective;
+            let best = own.min(warm).min(cold);
+            out.excess.push(relative_excess(own, best));
+        }
+        mass.copy_from_slice(&next_mass);
+        damping.copy_from_slice(&next_damping);
+    }
+    Ok(out)
+}
+
 /// Runs the benchmark (release build, one thread).
 pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerBenchReport, ProblemError> {
-    let problem = match &settings.problem {
-        Some(p) => p.clone(),
-        None => builtin_problem(5, 0.045, true)?,
-    };
-    let full_model = problem.planner_model(None)?;
-    let model_kind = match full_model {
-        PlannerModel::Gp(_) => "gp",
-        PlannerModel::Analytic(_) => "analytic",
-        PlannerModel::Dyn(_) => "custom",
-    };
-    let mut rows = Vec::new();
-    for &(horizon, dt) in &settings.configurations {
-        let mut prob = problem.clone();
-        // The replay's velocities follow the record period; regenerate the built-in path at this dt.
-        if settings.problem.is_none() || settings.regenerate_replay {
-            prob.replay = builtin_replay(settings.solves, dt, full_model.modes());
+    // (problem, configurations, regenerate the built-in replay at each step)
+    type Job = (ProblemFile, Vec<(usize, f64)>, bool);
+    let mut jobs: Vec<Job> = Vec::new();
+    let override_cfg = |(h, dt): (usize, f64)| (settings.horizon.unwrap_or(h), settings.dt.unwrap_or(dt));
+    if !settings.problems.is_empty() {
+        for p in &settings.problems {
+            let cfg = override_cfg((p.settings.horizon, p.settings.dt));
+            jobs.push((p.clone(), vec![cfg], settings.regenerate_replay));
         }
-        prob.replay.truncate(settings.solves);
-        for (&mode, &hessian) in settings
-            .modes
-            .iter()
-            .flat_map(|m| settings.hessians.iter().map(move |h| (m, h)))
-        {
-            for (name, paper, apply) in table2_rows() {
-                if settings
-                    .row_filter
-                    .as_ref()
-                    .is_some_and(|f| !name.contains(f.as_str()))
-                {
-                    continue;
-                }
-                let mut s = prob.settings.clone();
-                s.horizon = horizon;
-                s.dt = dt;
-                s.solver.mode = mode;
-                s.solver.hessian = hessian;
-                let modes = apply(&mut s).min(full_model.modes());
-                let model = full_model.truncated(modes);
-                let cpu0 = thread_cpu_ns();
-                let summary = run_replay(&prob, model, s)?;
-                let cpu = match (cpu0, thread_cpu_ns()) {
-                    (Some(a), Some(b)) => {
-                        Some((b - a) as f64 * 1e-6 / summary.solve_time_s.len().max(1) as f64)
+    } else if let Some(p) = &settings.problem {
+        // A built-in problem with changed settings (`regenerate_replay`) runs at the configurations, a
+        // problem file at its own horizon and step.
+        let cfgs = if settings.regenerate_replay {
+            settings.configurations.iter().map(|c| override_cfg(*c)).collect()
+        } else {
+            vec![override_cfg((p.settings.horizon, p.settings.dt))]
+        };
+        jobs.push((p.clone(), cfgs, settings.regenerate_replay));
+    } else {
+        let cfgs = settings.configurations.iter().map(|c| override_cfg(*c)).collect();
+        jobs.push((builtin_problem(5, 0.045, true)?, cfgs, true));
+    }
+    let mut rows = Vec::new();
+    let mut model_kinds = Vec::new();
+    for (problem, configurations, regenerate) in &jobs {
+        let full_model = problem.planner_model(None)?;
+        let kind = match full_model {
+            PlannerModel::Gp(_) => "gp",
+            PlannerModel::Analytic(_) => "analytic",
+            PlannerModel::Dyn(_) => "custom",
+        };
+        if !model_kinds.contains(&kind) {
+            model_kinds.push(kind);
+        }
+        let problem_name = problem.description.split(':').next().unwrap_or("").to_string();
+        for &(horizon, dt) in configurations {
+            let mut prob = problem.clone();
+            // The replay's velocities follow the record period; regenerate the built-in path at this dt.
+            if *regenerate {
+                prob.replay = builtin_replay(settings.solves, dt, full_model.modes());
+            }
+            prob.replay.truncate(settings.solves);
+            for (&mode, &hessian) in settings
+                .modes
+                .iter()
+                .flat_map(|m| settings.hessians.iter().map(move |h| (m, h)))
+            {
+                for (name, paper, apply) in table2_rows() {
+                    if settings
+                        .row_filter
+                        .as_ref()
+                        .is_some_and(|f| !name.contains(f.as_str()))
+                    {
+                        continue;
                     }
-                    _ => None,
-                };
-                let times: Vec<f64> = summary.solve_time_s.iter().map(|t| t * 1e3).collect();
-                let sqp: Vec<f64> = summary.sqp_iterations.iter().map(|v| *v as f64).collect();
-                let qp: Vec<f64> = summary.qp_iterations.iter().map(|v| *v as f64).collect();
-                let count = |st: crate::SolveStatus| summary.status.iter().filter(|s| **s == st).count();
-                let total = summary.status.len().max(1) as f64;
-                let median = quantile(&times, 0.5);
-                rows.push(BenchRow {
-                    feature: name.to_string(),
-                    mode,
-                    hessian,
-                    horizon,
-                    dt_s: dt,
-                    modes,
-                    median_solve_ms: median,
-                    p95_solve_ms: quantile(&times, 0.95),
-                    rate_hz: 1e3 / median,
-                    mean_cpu_ms: cpu,
-                    sqp_iterations_median: quantile(&sqp, 0.5),
-                    sqp_iterations_mean: sqp.iter().sum::<f64>() / sqp.len().max(1) as f64,
-                    qp_iterations_median: quantile(&qp, 0.5),
-                    final_objective: summary.objective.last().copied().unwrap_or(f64::NAN),
-                    converged_share: count(crate::SolveStatus::Converged) as f64 / total,
-                    softened_share: count(crate::SolveStatus::Softened) as f64 / total,
-                    iteration_limit_share: count(crate::SolveStatus::IterationLimit) as f64 / total,
-                    failed: count(crate::SolveStatus::Failed),
-                    paper_rate_hz: paper,
-                });
+                    let mut s = prob.settings.clone();
+                    s.horizon = horizon;
+                    s.dt = dt;
+                    s.solver.mode = mode;
+                    s.solver.hessian = hessian;
+                    let modes = apply(&mut s).min(full_model.modes());
+                    let model = full_model.truncated(modes);
+                    let cpu0 = thread_cpu_ns();
+                    let run = replay_row(&prob, model, s, settings.reference_every)?;
+                    let cpu = match (cpu0, thread_cpu_ns()) {
+                        (Some(a), Some(b)) if settings.reference_every == 0 => {
+                            Some((b - a) as f64 * 1e-6 / run.times_ms.len().max(1) as f64)
+                        }
+                        _ => None,
+                    };
+                    let count = |st: SolveStatus| run.status.iter().filter(|s| **s == st).count();
+                    let total = run.status.len().max(1) as f64;
+                    let median = quantile(&run.times_ms, 0.5);
+                    let refs = run.excess.len();
+                    let some = |v: f64| (refs > 0).then_some(v);
+                    rows.push(BenchRow {
+                        problem: problem_name.clone(),
+                        feature: name.to_string(),
+                        mode,
+                        hessian,
+                        horizon,
+                        dt_s: dt,
+                        modes,
+                        median_solve_ms: median,
+                        p95_solve_ms: quantile(&run.times_ms, 0.95),
+                        rate_hz: 1e3 / median,
+                        mean_cpu_ms: cpu,
+                        sqp_iterations_median: quantile(&run.sqp, 0.5),
+                        sqp_iterations_mean: run.sqp.iter().sum::<f64>() / run.sqp.len().max(1) as f64,
+                        qp_iterations_median: quantile(&run.qp, 0.5),
+                        final_objective: run.objective.last().copied().unwrap_or(f64::NAN),
+                        converged_share: count(SolveStatus::Converged) as f64 / total,
+                        softened_share: count(SolveStatus::Softened) as f64 / total,
+                        iteration_limit_share: count(SolveStatus::IterationLimit) as f64 / total,
+                        failed: count(SolveStatus::Failed),
+                        reference_solves: refs,
+                        objective_within_1pct_share: some(
+                            run.excess.iter().filter(|e| **e <= 0.01).count() as f64 / refs.max(1) as f64,
+                        ),
+                        objective_excess_median: some(quantile(&run.excess, 0.5)),
+                        objective_excess_p95: some(quantile(&run.excess, 0.95)),
+                        objective_excess_max: some(run.excess.iter().fold(0.0f64, |a, e| a.max(*e))),
+                        paper_rate_hz: paper,
+                    });
+                }
             }
         }
     }
+    let description = if jobs.len() == 1 {
+        jobs[0].0.description.clone()
+    } else {
+        format!("{} problems", jobs.len())
+    };
+    let qp_backend = jobs
+        .first()
+        .map(|j| format!("{:?}", j.0.settings.solver.qp_backend).to_lowercase())
+        .unwrap_or_default();
     Ok(PlannerBenchReport {
-        problem: problem.description.clone(),
-        model: model_kind.to_string(),
+        problem: description,
+        model: model_kinds.join("+"),
         solves: settings.solves,
-        qp_backend: format!("{:?}", problem.settings.solver.qp_backend).to_lowercase(),
+        qp_backend,
         rows,
     })
 }
@@ -265,7 +433,8 @@ impl fmt::Display for PlannerBenchReport {
         )?;
         writeln!(
             f,
-            "{:<26} {:>4} {:>5} {:>3} {:>6} {:>2} {:>9} {:>9} {:>9} {:>8} {:>5} {:>5} {:>5} {:>12} {:>6} {:>6} {:>6} {:>4} {:>6}",
+            "{:<18} {:<26} {:>4} {:>5} {:>3} {:>6} {:>2} {:>9} {:>9} {:>9} {:>8} {:>5} {:>5} {:>5} {:>12} {:>6} {:>6} {:>6} {:>4} {:>4} {:>6} {:>8} {:>6}",
+            "problem",
             "feature",
             "mode",
             "hess",
@@ -284,12 +453,16 @@ impl fmt::Display for PlannerBenchReport {
             "soft",
             "limit",
             "fail",
+            "ref",
+            "<=1%",
+            "exc p95",
             "paper"
         )?;
         for r in &self.rows {
             writeln!(
                 f,
-                "{:<26} {:>4} {:>5} {:>3} {:>6.3} {:>2} {:>9.3} {:>9.3} {:>9.0} {:>8} {:>5.0} {:>5.2} {:>5.0} {:>12.5e} {:>5.1}% {:>5.1}% {:>5.1}% {:>4} {:>6}",
+                "{:<18} {:<26} {:>4} {:>5} {:>3} {:>6.3} {:>2} {:>9.3} {:>9.3} {:>9.0} {:>8} {:>5.0} {:>5.2} {:>5.0} {:>12.5e} {:>5.1}% {:>5.1}% {:>5.1}% {:>4} {:>4} {:>6} {:>8} {:>6}",
+                r.problem,
                 r.feature,
                 match r.mode {
                     SolveMode::Converge => "conv",
@@ -314,6 +487,11 @@ impl fmt::Display for PlannerBenchReport {
                 100.0 * r.softened_share,
                 100.0 * r.iteration_limit_share,
                 r.failed,
+                r.reference_solves,
+                r.objective_within_1pct_share
+                    .map_or("-".to_string(), |v| format!("{:.1}%", 100.0 * v)),
+                r.objective_excess_p95
+                    .map_or("-".to_string(), |v| format!("{:.2}%", 100.0 * v)),
                 r.paper_rate_hz.map_or("-".to_string(), |p| format!("{p:.1}"))
             )?;
         }

@@ -12,6 +12,7 @@
 #![deny(missing_docs)]
 
 mod bench;
+mod hard;
 mod model;
 mod planner;
 mod problem;
@@ -21,8 +22,12 @@ mod settings;
 pub use bench::{
     BenchRow, PlannerBenchReport, PlannerBenchSettings, Table2Row, run_planner_benchmark, table2_rows,
 };
+pub use hard::{
+    HARD_DWELL_DEPTH, HARD_RECORDS, HARD_STIFFNESSES, hard_gp_models, hard_problem_name, hard_problems,
+    hard_replay, hard_settings,
+};
 pub use model::{AnalyticContact, AnalyticModel, PlannerModel, SharedForceModel};
-pub use planner::{Linearisation, Plan, Planner, PlannerError, PlannerInput, SolveStatus};
+pub use planner::{IterationRecord, Linearisation, Plan, Planner, PlannerError, PlannerInput, SolveStatus};
 pub use problem::{
     ModelSpec, PROBLEM_FILE_VERSION, ProblemError, ProblemFile, ReplayRecord, ReplaySummary,
     builtin_analytic_mode, builtin_gp_models, builtin_problem, builtin_replay, read_problem, run_replay,

@@ -119,6 +119,27 @@ impl Plan {
     }
 }
 
+/// One SQP iteration of the last call, for diagnostics ([`Planner::trace`]).
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct IterationRecord {
+    /// Merit (objective + penalties) at the start of the iteration.
+    pub merit: f64,
+    /// KKT residual at the start of the iteration (scaled units).
+    pub kkt: f64,
+    /// Merit decrease the QP predicts for its full step.
+    pub predicted: f64,
+    /// Largest component of the QP step (scaled units).
+    pub step_max: f64,
+    /// Step length accepted by the line search (0: none).
+    pub alpha: f64,
+    /// Merit after the iteration.
+    pub merit_after: f64,
+    /// Trial points simulated in the iteration.
+    pub trials: usize,
+    /// QP iterations (factorisations).
+    pub qp_iterations: usize,
+}
+
 /// The condensed linearisation at a point (see [`Planner::linearisation_at`]), physical units.
 #[derive(Debug, Clone)]
 pub struct Linearisation {
@@ -134,6 +155,9 @@ pub struct Linearisation {
 
 /// Scaling of the decision variables in the QP (physical = scale * scaled).
 const SCALE_FORCE: f64 = 10.0;
+/// Longest step (in QP steps) the line search extrapolates to when the merit along a full step is still
+/// falling steeply (Gauss-Newton converging linearly with full steps).
+const MAX_EXTRAPOLATION: f64 = 3.0;
 const SCALE_MASS: f64 = 1.0;
 const SCALE_DAMPING: f64 = 100.0;
 
@@ -167,6 +191,23 @@ impl ResidualRows {
             return;
         }
         axpy(&mut qp.q[..nz], 2.0 * weight * r, &row[..nz]);
+        if self.count == self.cap {
+            self.flush(qp);
+        }
+        let sw = (2.0 * weight).sqrt();
+        let dst = &mut self.rows[self.count * nz..(self.count + 1) * nz];
+        for (d, v) in dst.iter_mut().zip(&row[..nz]) {
+            *d = sw * v;
+        }
+        self.count += 1;
+    }
+
+    /// Adds only the Hessian `2 w J^T J` of a residual whose gradient is in the QP already.
+    fn add_curvature(&mut self, qp: &mut DenseQp, row: &[f64], weight: f64) {
+        let nz = self.nz;
+        if weight <= 0.0 || !weight.is_finite() {
+            return;
+        }
         if self.count == self.cap {
             self.flush(qp);
         }
@@ -242,6 +283,8 @@ pub struct Planner {
     states_trial: Vec<StochasticState>,
     z_prev: Vec<f64>,
     have_prev: bool,
+    /// The next call starts from `z_prev` as it is (set by [`Planner::solve_from`]), not shifted.
+    start_given: bool,
     // Linearisation. `preds[md * (h + 1) + k]` is the prediction at state k of mode md; fresh when it matches
     // `states` (after a simulation), so the next linearisation does not evaluate the models again.
     preds: Vec<ForcePrediction>,
@@ -259,6 +302,12 @@ pub struct Planner {
     plan: Plan,
     plan_objective_estimate: f64,
     residuals: ResidualRows,
+    trace: Vec<IterationRecord>,
+    last_alpha: f64,
+    last_trials: usize,
+    last_merit: f64,
+    /// Step length the line search starts from (1.5 times the last accepted one, at most 1).
+    alpha_start: f64,
 }
 
 fn seg_of(schedule: ImpedanceSchedule, k: usize) -> usize {
@@ -272,11 +321,19 @@ impl Planner {
     /// A planner for `model` (one force model per mode) with validated `settings`.
     pub fn new(model: PlannerModel, settings: PlannerSettings) -> Result<Self, PlannerError> {
         settings.validate()?;
+        // The GP hinge means are planned on smoothed over `hinge_smoothing`, at least `solver.kink_width`.
+        let width = settings.hinge_smoothing.max(settings.solver.kink_width);
         let model = match model {
-            PlannerModel::Gp(set) if settings.hinge_smoothing > 0.0 => PlannerModel::Gp(
-                set.with_hinge_smoothing(settings.hinge_smoothing)
+            PlannerModel::Gp(set) if width > 0.0 => PlannerModel::Gp(
+                set.with_hinge_smoothing(width)
                     .map_err(|e| PlannerError::Model(e.to_string()))?,
             ),
+            other => other,
+        };
+        let model = match model {
+            PlannerModel::Gp(set) if settings.predictive_variance => {
+                PlannerModel::Gp(set.with_predictive_variance(true))
+            }
             other => other,
         };
         let n = settings.dim;
@@ -359,6 +416,7 @@ impl Planner {
             states_trial: vec![zero; modes * h],
             z_prev: vec![0.0; nz],
             have_prev: false,
+            start_given: false,
             preds: vec![ForcePrediction::zeros(n, n); modes * (h + 1)],
             preds_trial: vec![ForcePrediction::zeros(n, n); modes * (h + 1)],
             preds_fresh: false,
@@ -373,6 +431,11 @@ impl Planner {
             ipm,
             plan_objective_estimate: 1.0,
             residuals: ResidualRows::new(nz),
+            trace: Vec::with_capacity(settings.solver.max_iterations + 1),
+            last_alpha: 0.0,
+            last_trials: 0,
+            last_merit: 0.0,
+            alpha_start: 1.0,
             plan: Plan {
                 dim: n,
                 horizon: h,
@@ -407,6 +470,11 @@ impl Planner {
     /// The last plan.
     pub fn plan(&self) -> &Plan {
         &self.plan
+    }
+
+    /// The SQP iterations of the last call (merit, KKT residual, predicted decrease, step, line search).
+    pub fn trace(&self) -> &[IterationRecord] {
+        &self.trace
     }
 
     /// Forgets the warm start (the next call starts from zero force reference and unchanged impedance).
@@ -487,6 +555,8 @@ impl Planner {
         };
         let tol = self.s.solver.tolerance;
         let mut failed = false;
+        self.trace.clear();
+        self.alpha_start = 1.0;
         for it in 0..max_it {
             self.linearise();
             self.build_qp();
@@ -505,7 +575,8 @@ impl Planner {
             qp_it += self.sol.iterations;
             sqp_it = it + 1;
             if self.sol.status == QpStatus::Failed || self.sol.x[..self.nz].iter().any(|v| !v.is_finite()) {
-                failed = true;
+                // The current iterate (the warm start or an accepted point: within the bounds, simulated) is
+                // the best found; it is kept (iteration limit). Only a non-finite one fails below.
                 break;
             }
             kkt = self.kkt_residual();
@@ -527,8 +598,23 @@ impl Planner {
                     self.full_step();
                     true
                 }
-                _ => self.line_search_step(),
+                _ => {
+                    let lin = self.predicted_linear();
+                    self.line_search_step(lin)
+                }
             };
+            if self.trace.len() < self.trace.capacity() {
+                self.trace.push(IterationRecord {
+                    merit: self.plan_objective_estimate,
+                    kkt,
+                    predicted,
+                    step_max,
+                    alpha: self.last_alpha,
+                    merit_after: self.last_merit,
+                    trials: self.last_trials,
+                    qp_iterations: self.sol.iterations,
+                });
+            }
             if converged || !progressed {
                 break;
             }
@@ -556,6 +642,23 @@ impl Planner {
         self.z_prev.copy_from_slice(&self.z);
         self.have_prev = true;
         Ok(&self.plan)
+    }
+
+    /// [`Self::solve`] started from the decision vector `start` (`[f_r, dM, dD]` relative to the rendered
+    /// impedance in `inp`, clamped into the bounds) instead of the shifted previous plan: a reference solve of
+    /// a plan's state from that plan (allocates nothing more than `solve`).
+    pub fn solve_from(&mut self, inp: &PlannerInput, start: &[f64]) -> Result<&Plan, PlannerError> {
+        if start.len() != self.nz || start.iter().any(|v| !v.is_finite()) {
+            return Err(PlannerError::Input {
+                field: "start",
+                reason: format!("{} finite entries expected", self.nz),
+            });
+        }
+        self.check_input(inp)?;
+        self.z_prev.copy_from_slice(start);
+        // Consumed by the warm start of this call (the input is valid, so `solve` reaches it).
+        self.start_given = true;
+        self.solve(inp)
     }
 
     // ----- decision vector helpers -----
@@ -647,7 +750,10 @@ impl Planner {
         let (n, h) = (self.n, self.h);
         let mut z = std::mem::take(&mut self.z_trial);
         z.fill(0.0);
-        if self.have_prev {
+        if self.start_given {
+            z.copy_from_slice(&self.z_prev);
+            self.start_given = false;
+        } else if self.have_prev {
             // Shift the force reference; keep the absolute impedance plan (relative to the new current one).
             for k in 0..h {
                 let src = (k + 1).min(h - 1);
@@ -1164,6 +1270,51 @@ impl Planner {
                 }
             }
         }
+        // Covariance trace through the force variance along the path: the trace is linear in the covariance,
+        // which is linear in the force variances `Sigma_f(x_k)` with weights `W_k >= 0` (the adjoint of the
+        // covariance recursion), so Gauss-Newton sees no curvature in the poses. With a GP of low noise the
+        // variance changes sharply with the pose and the QP's steps were hundreds of times too long. Each
+        // `W_k Sigma_f(x_k)` is written as `W_k (sqrt Sigma_f)^2`, whose Gauss-Newton curvature is added (the
+        // gradient is in the QP already, through the covariance sensitivities).
+        for md in 0..self.modes {
+            let bw = self.belief[md];
+            if bw <= 0.0 {
+                continue;
+            }
+            for i in 0..n {
+                let (q_pos, q_vel) = (w.covariance_position[i], w.covariance_velocity[i]);
+                if q_pos == 0.0 && q_vel == 0.0 {
+                    continue;
+                }
+                // lambda = d cost / d (pos, cross, vel) of the state after step k.
+                let mut lambda = [q_pos, 0.0, q_vel];
+                for k in (1..h).rev() {
+                    let jac = &self.jacs[md * h + k].cov_axis[i];
+                    let weight: f64 = (0..3).map(|r| lambda[r] * jac.wrt_force_variance[r]).sum();
+                    let mut next = [q_pos, 0.0, q_vel];
+                    for c in 0..3 {
+                        for r in 0..3 {
+                            next[c] += jac.wrt_cov[r][c] * lambda[r];
+                        }
+                    }
+                    let p = self.preds[md * (h + 1) + k];
+                    let sd = p.variance[i].max(1e-4).sqrt();
+                    row[..nz].fill(0.0);
+                    let mut any = false;
+                    for j in 0..n {
+                        let gj = p.variance_grad[i][j] / (2.0 * sd);
+                        if gj != 0.0 {
+                            axpy(&mut row[..nz], gj, self.g_row(md, k, j));
+                            any = true;
+                        }
+                    }
+                    if any {
+                        res.add_curvature(&mut qp, &row, bw * weight);
+                    }
+                    lambda = next;
+                }
+            }
+        }
         // Input cost (exact quadratics).
         let ld = qp.ld;
         for k in 0..h {
@@ -1557,6 +1708,21 @@ impl Planner {
         }
     }
 
+    /// A simulated trial at the current point plus `rel` times the QP step (after a step was accepted).
+    fn apply_step_from_current(&mut self, rel: f64) {
+        for j in 0..self.nz {
+            self.z_trial[j] = self.z[j] + rel * self.scale[j] * self.sol.x[j];
+        }
+        let mut zt = std::mem::take(&mut self.z_trial);
+        self.clamp_decision(&mut zt);
+        let mut st = std::mem::take(&mut self.states_trial);
+        let mut pt = std::mem::take(&mut self.preds_trial);
+        self.simulate_with(&zt, &mut st, Some(&mut pt));
+        self.z_trial = zt;
+        self.states_trial = st;
+        self.preds_trial = pt;
+    }
+
     fn accept_trial(&mut self) {
         std::mem::swap(&mut self.z, &mut self.z_trial);
         std::mem::swap(&mut self.states, &mut self.states_trial);
@@ -1568,9 +1734,27 @@ impl Planner {
         self.preds_fresh = false;
     }
 
-    /// Backtracking on the exact merit (objective + L1 penalties) of the simulated trajectory. Returns false if
-    /// no step along the QP direction decreases it.
-    fn line_search_step(&mut self) -> bool {
+    /// The first-order part of the merit change the QP predicts for its full step: `q^T x` plus the change of
+    /// the linearised rows' L1 penalties (negative for a descent direction).
+    fn predicted_linear(&self) -> f64 {
+        let x = &self.sol.x;
+        let mut v: f64 = (0..self.nz).map(|a| self.qp.q[a] * x[a]).sum();
+        for j in 0..self.qp.m {
+            let now = (-self.qp.b[j]).max(0.0);
+            v += self.qp.penalty[j] * (self.sol.sigma[j] - now);
+        }
+        v
+    }
+
+    /// Line search on the exact merit (objective + L1 penalties) of the simulated trajectory along the QP
+    /// step: halving from twice the length the previous iteration of this call accepted (at most 1); an
+    /// accepted length far from the minimiser of the quadratic through the merit, its predicted slope `lin`
+    /// and the accepted value is tried against that minimiser once. Where the Gauss-Newton model misses
+    /// curvature, the QP's steps are too long by a similar factor iteration after iteration; halving from 1
+    /// then paid the same rejected trials every iteration and overshot the minimiser along the step (linear
+    /// convergence near 1/2). Interpolating rejected lengths as well stalled at the L1 kinks of the soft
+    /// constraints (tests/behaviour.rs). Returns false if no step along the QP direction decreases the merit.
+    fn line_search_step(&mut self, lin: f64) -> bool {
         // In converge mode the states are always a simulation of `z` (warm start and accepted trials), and
         // `preds` holds the predictions along them.
         if !self.preds_fresh {
@@ -1584,19 +1768,52 @@ impl Planner {
         let e0 = self.evaluate_with(&self.z, &self.states, Some(&self.preds));
         let phi0 = e0.objective + e0.penalty;
         self.plan_objective_estimate = phi0;
-        let mut alpha = 1.0;
-        for _ in 0..10 {
+        let mut alpha = self.alpha_start.min(1.0);
+        self.last_merit = phi0;
+        let accept_tol = 1e-12 * phi0.abs().max(1.0);
+        // The minimiser of phi0 + lin a + c a^2 through the merit `phi` at `a`, if the fit is convex.
+        let minimiser = |a: f64, phi: f64| -> Option<f64> {
+            let c = (phi - phi0 - a * lin) / (a * a);
+            (lin < 0.0 && c > 0.0 && c.is_finite()).then(|| -lin / (2.0 * c))
+        };
+        for t in 0..12 {
+            self.last_trials = t + 1;
             self.apply_step(alpha, false);
             let e = self.evaluate_with(&self.z_trial, &self.states_trial, Some(&self.preds_trial));
-            if e.objective + e.penalty <= phi0 + 1e-12 * phi0.abs().max(1.0) {
+            let phi = e.objective + e.penalty;
+            if phi <= phi0 + accept_tol {
                 self.accept_trial();
                 std::mem::swap(&mut self.preds, &mut self.preds_trial);
                 self.preds_fresh = true;
+                let mut merit = phi;
+                let mut accepted = alpha;
+                // An accepted length far below the quadratic's minimiser (or far above it): try that once.
+                if let Some(a) = minimiser(alpha, phi).map(|a| a.min(MAX_EXTRAPOLATION))
+                    && (a < 0.6 * alpha || a > 1.5 * alpha)
+                {
+                    // The accepted point is now `z`; the trial is relative to it: scale the QP step.
+                    let rel = a - alpha;
+                    self.last_trials += 1;
+                    self.apply_step_from_current(rel);
+                    let e2 = self.evaluate_with(&self.z_trial, &self.states_trial, Some(&self.preds_trial));
+                    let phi2 = e2.objective + e2.penalty;
+                    if phi2 < phi {
+                        self.accept_trial();
+                        std::mem::swap(&mut self.preds, &mut self.preds_trial);
+                        merit = phi2;
+                        accepted = a;
+                    }
+                }
+                self.last_alpha = accepted;
+                self.alpha_start = (2.0 * accepted).min(1.0);
+                self.last_merit = merit;
                 return true;
             }
             alpha *= 0.5;
         }
         // No decrease along the QP direction: keep the (simulated) point.
+        self.last_alpha = 0.0;
+        self.alpha_start = 1.0;
         false
     }
 

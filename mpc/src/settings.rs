@@ -297,6 +297,12 @@ pub struct SolverSettings {
     /// In RTI mode, backtrack the one step on the merit of the simulated trajectory (true) or take the full
     /// step with the linearised states (false, classic RTI). Default true.
     pub rti_line_search: bool,
+    /// Width (m) below which the planner does not plan on a GP hinge mean's kink: a hinge smoothed over less
+    /// than this (`hinge_smoothing`, 0 = exact) is planned on smoothed over `kink_width` (0 = off). At the
+    /// exact kink the predicted trajectory of a tool resting on a stiff surface sits on the kink, where the
+    /// SQP's Gauss-Newton model sees one side only and the line search stalls (mpc/README.md, "Hard
+    /// problems"). Default 1e-5 (10 um: the force error at the kink is `c2 w ln 2`, 0.9 N at 126 N/mm).
+    pub kink_width: f64,
 }
 
 impl Default for SolverSettings {
@@ -310,6 +316,7 @@ impl Default for SolverSettings {
             regularisation: 1e-8,
             hessian: HessianKind::GaussNewton,
             rti_line_search: true,
+            kink_width: 1e-5,
         }
     }
 }
@@ -546,6 +553,12 @@ impl PlannerSettings {
             s.qp_max_iterations as f64,
             (5..=1000).contains(&s.qp_max_iterations),
             "5..=1000",
+        )?;
+        c.range(
+            "solver.kink_width",
+            s.kink_width,
+            (0.0..=0.01).contains(&s.kink_width),
+            "[0, 0.01] m",
         )?;
         c.range(
             "solver.regularisation",
