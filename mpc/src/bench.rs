@@ -301,6 +301,18 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
     type Job = (ProblemFile, Vec<(usize, f64)>, bool);
     let mut jobs: Vec<Job> = Vec::new();
     let override_cfg = |(h, dt): (usize, f64)| (settings.horizon.unwrap_or(h), settings.dt.unwrap_or(dt));
+    // The configurations with the overrides applied, each once.
+    let configurations: Vec<(usize, f64)> =
+        settings
+            .configurations
+            .iter()
+            .map(|c| override_cfg(*c))
+            .fold(Vec::new(), |mut v, c| {
+                if !v.contains(&c) {
+                    v.push(c);
+                }
+                v
+            });
     if !settings.problems.is_empty() {
         for p in &settings.problems {
             let cfg = override_cfg((p.settings.horizon, p.settings.dt));
@@ -310,14 +322,13 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
         // A built-in problem with changed settings (`regenerate_replay`) runs at the configurations, a
         // problem file at its own horizon and step.
         let cfgs = if settings.regenerate_replay {
-            settings.configurations.iter().map(|c| override_cfg(*c)).collect()
+            configurations.clone()
         } else {
             vec![override_cfg((p.settings.horizon, p.settings.dt))]
         };
         jobs.push((p.clone(), cfgs, settings.regenerate_replay));
     } else {
-        let cfgs = settings.configurations.iter().map(|c| override_cfg(*c)).collect();
-        jobs.push((builtin_problem(5, 0.045, true)?, cfgs, true));
+        jobs.push((builtin_problem(5, 0.045, true)?, configurations, true));
     }
     let mut rows = Vec::new();
     let mut model_kinds = Vec::new();

@@ -1308,7 +1308,10 @@ impl Planner {
                             any = true;
                         }
                     }
-                    if any {
+                    // Skip a curvature below 1e-6 in the QP's scaled units (the force reference's input cost
+                    // alone is 0.2 there): a flat variance (a noisy GP) adds a product row for nothing.
+                    let scaled: f64 = (0..nz).map(|c| (row[c] * self.scale[c]).powi(2)).sum();
+                    if any && 2.0 * bw * weight * scaled >= 1e-6 {
                         res.add_curvature(&mut qp, &row, bw * weight);
                     }
                     lambda = next;
