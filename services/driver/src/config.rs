@@ -5,6 +5,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+pub use crate::force_limits::ForceLimits;
+
 /// A bad configuration: unreadable, unparsable, or a value outside its range.
 #[derive(Debug, Error)]
 pub enum ConfigError {
@@ -248,6 +250,30 @@ pub struct Timing {
     /// with the latest one and is reported (`wrench_late`). Needs wrench and state stamped on the same clock,
     /// as the sim does; set 0 for a sensor on its own clock. Default 0.0003; in [0, 0.0009].
     pub wrench_sync_s: f64,
+    /// A wrench stamped further ahead of the robot clock (the state's stamp) than this is a clock fault: hold, s.
+    /// Default 0.005; in (0, 1].
+    pub max_clock_ahead_s: f64,
+    /// The wall-clock watchdog of the wrench: no new wrench for this long while robot states keep arriving (two
+    /// or more since the last wrench) holds, whatever the stamps say, s. Default 0.02; in (0, 5].
+    pub wrench_silent_s: f64,
+    /// The wall-clock watchdog of the plan: no plan for this long drops the plan being rendered (fallback),
+    /// whatever its validity on the robot clock says, s. Default 0.5; in (0, 60].
+    pub plan_silent_s: f64,
+    /// A robot state stamped further ahead of the previous one than this plus the wall time between them is a
+    /// clock fault: it does not advance the driver's clock (hold) unless `clock_confirm_ticks` states in a row
+    /// confirm the new clock (a reset forward), s. Default 0.5; in (0, 60].
+    pub max_clock_jump_s: f64,
+    /// Consecutive states on a jumped-ahead clock that make it the new robot clock (a reset). Default 3; in
+    /// [1, 1000].
+    pub clock_confirm_ticks: u32,
+    /// A hold for an input fault (wrench stale, silent, invalid or stamped ahead; a state invalid or stamped in
+    /// the future) that lasts this long becomes a protective stop, s (robot clock; wall clock while the robot
+    /// clock stands still). Default 0.2; in (0, 60].
+    pub fault_stop_s: f64,
+    /// A protective stop is released once the inputs are healthy and the force below the quasi-static limit for
+    /// this long (timed as `fault_stop_s`); the driver then restarts in fallback, every earlier plan dropped, s.
+    /// Default 1; in (0, 600].
+    pub stop_release_s: f64,
 }
 
 impl Default for Timing {
@@ -260,6 +286,13 @@ impl Default for Timing {
             compute_budget_us: 500.0,
             command_thread: false,
             wrench_sync_s: 0.0003,
+            max_clock_ahead_s: 0.005,
+            wrench_silent_s: 0.02,
+            plan_silent_s: 0.5,
+            max_clock_jump_s: 0.5,
+            clock_confirm_ticks: 3,
+            fault_stop_s: 0.2,
+            stop_release_s: 1.0,
         }
     }
 }
@@ -286,6 +319,8 @@ pub struct Config {
     pub plan: PlanRules,
     /// Watchdogs and reporting.
     pub timing: Timing,
+    /// Force limits by body region (ISO/TS 15066 Annex A) and the compliant reaction.
+    pub force_limits: ForceLimits,
 }
 
 impl Default for Config {
@@ -300,6 +335,7 @@ impl Default for Config {
             workspace: Workspace::default(),
             plan: PlanRules::default(),
             timing: Timing::default(),
+            force_limits: ForceLimits::default(),
         }
     }
 }
@@ -444,6 +480,20 @@ impl Config {
         open_closed("timing.status_rate_hz", t.status_rate_hz, 1000.0)?;
         open_closed("timing.compute_budget_us", t.compute_budget_us, 1e5)?;
         closed("timing.wrench_sync_s", t.wrench_sync_s, 0.0, 0.0009)?;
+        open_closed("timing.max_clock_ahead_s", t.max_clock_ahead_s, 1.0)?;
+        open_closed("timing.wrench_silent_s", t.wrench_silent_s, 5.0)?;
+        open_closed("timing.plan_silent_s", t.plan_silent_s, 60.0)?;
+        open_closed("timing.max_clock_jump_s", t.max_clock_jump_s, 60.0)?;
+        if !(1..=1000).contains(&t.clock_confirm_ticks) {
+            return Err(ConfigError::Invalid {
+                key: "timing.clock_confirm_ticks".into(),
+                value: t.clock_confirm_ticks.to_string(),
+                range: "in [1, 1000]".into(),
+            });
+        }
+        open_closed("timing.fault_stop_s", t.fault_stop_s, 60.0)?;
+        open_closed("timing.stop_release_s", t.stop_release_s, 600.0)?;
+        self.force_limits.validate(&self.bounds, &self.limits)?;
         Ok(())
     }
 

@@ -2,7 +2,7 @@
 //! time-indexed force reference, mass and damping, and applies every safety rule. No I/O, no clock of its own
 //! (`now` is the robot state's stamp), no allocation per tick.
 
-use comanip_protocol::msgs::{CommandMode, DriverMode};
+use comanip_protocol::msgs::{CommandMode, DriverFault, DriverMode};
 
 use crate::admittance::{
     admittance_velocity, rate_limit, smooth_step, velocity_after_mass_change, wall_speed_limit,
@@ -57,40 +57,91 @@ pub struct Command {
     pub mode: CommandMode,
 }
 
-/// Fault bits of [`DriverSnapshot::faults`]; names in [`FAULT_NAMES`].
+/// Fault bits of [`DriverSnapshot::faults`]: bit `i` is [`DriverFault`] `i` of the protocol (names in
+/// [`FAULT_NAMES`], the same as `DriverStatus.faults` reports).
 pub mod fault {
+    use comanip_protocol::msgs::DriverFault;
+
+    const fn bit(f: DriverFault) -> u32 {
+        1 << f as u8
+    }
     /// No plan has been received.
-    pub const NO_PLAN: u32 = 1 << 0;
+    pub const NO_PLAN: u32 = bit(DriverFault::NoPlan);
     /// The last plan expired: fallback.
-    pub const PLAN_EXPIRED: u32 = 1 << 1;
+    pub const PLAN_EXPIRED: u32 = bit(DriverFault::PlanExpired);
     /// The wrench is missing or older than the timeout: hold.
-    pub const WRENCH_STALE: u32 = 1 << 2;
+    pub const WRENCH_STALE: u32 = bit(DriverFault::WrenchStale);
     /// The wrench is non-finite or beyond the plausible range: hold.
-    pub const WRENCH_INVALID: u32 = 1 << 3;
+    pub const WRENCH_INVALID: u32 = bit(DriverFault::WrenchInvalid);
     /// The robot state is stale (set by the node's watchdog): stopped.
-    pub const STATE_STALE: u32 = 1 << 4;
+    pub const STATE_STALE: u32 = bit(DriverFault::StateStale);
     /// The robot state was invalid (non-finite, bad quaternion): hold.
-    pub const STATE_INVALID: u32 = 1 << 5;
+    pub const STATE_INVALID: u32 = bit(DriverFault::StateInvalid);
     /// A limit clipped this tick's command.
-    pub const LIMIT: u32 = 1 << 6;
+    pub const LIMIT: u32 = bit(DriverFault::Limit);
     /// The final check refused the computed command: hold.
-    pub const INVALID_COMMAND: u32 = 1 << 7;
+    pub const INVALID_COMMAND: u32 = bit(DriverFault::InvalidCommand);
     /// The robot started outside the workspace box: only motion towards it is allowed.
-    pub const OUTSIDE_WORKSPACE: u32 = 1 << 8;
+    pub const OUTSIDE_WORKSPACE: u32 = bit(DriverFault::OutsideWorkspace);
+    /// The bus refused undecodable wrench payloads (set by the node).
+    pub const WRENCH_DECODE_REJECTED: u32 = bit(DriverFault::WrenchDecodeRejected);
+    /// A wait for the wrench of the state's instant ran out (set by the node).
+    pub const WRENCH_LATE: u32 = bit(DriverFault::WrenchLate);
+    /// The wrench is stamped ahead of the robot clock beyond `timing.max_clock_ahead_s`: hold.
+    pub const WRENCH_STAMP_AHEAD: u32 = bit(DriverFault::WrenchStampAhead);
+    /// No new wrench for `timing.wrench_silent_s` of wall time while states keep coming: hold.
+    pub const WRENCH_SILENT: u32 = bit(DriverFault::WrenchSilent);
+    /// The state is stamped too far ahead of the robot clock: it does not advance the clock; hold.
+    pub const STATE_STAMP_FUTURE: u32 = bit(DriverFault::StateStampFuture);
+    /// The robot clock was reset: every plan dropped.
+    pub const CLOCK_RESET: u32 = bit(DriverFault::ClockReset);
+    /// No plan for `timing.plan_silent_s` of wall time: the plan was dropped.
+    pub const PLAN_SILENT: u32 = bit(DriverFault::PlanSilent);
+    /// The measured force is above the quasi-static limit: compliant.
+    pub const FORCE_QUASI_STATIC: u32 = bit(DriverFault::ForceQuasiStatic);
+    /// The measured force is above the transient limit: protective stop.
+    pub const FORCE_TRANSIENT: u32 = bit(DriverFault::ForceTransient);
+    /// A protective stop is latched.
+    pub const PROTECTIVE_STOP: u32 = bit(DriverFault::ProtectiveStop);
+    /// A plan was refused.
+    pub const PLAN_REJECTED: u32 = bit(DriverFault::PlanRejected);
 }
 
-/// Names of the fault bits, bit `i` at index `i`.
-pub const FAULT_NAMES: [&str; 9] = [
-    "no_plan",
-    "plan_expired",
-    "wrench_stale",
-    "wrench_invalid",
-    "state_stale",
-    "state_invalid",
-    "limit",
-    "invalid_command",
-    "outside_workspace",
-];
+/// Names of the fault bits, bit `i` at index `i` ([`DriverFault::name`]).
+pub const FAULT_NAMES: [&str; DriverFault::ALL.len()] = {
+    let mut names = [""; DriverFault::ALL.len()];
+    let mut i = 0;
+    while i < names.len() {
+        names[i] = DriverFault::ALL[i].name();
+        i += 1;
+    }
+    names
+};
+
+/// What the node knows of its inputs on the wall clock, for the watchdogs that hold whatever the stamps say.
+/// [`InputWatch::NONE`] (what [`Driver::tick`] uses) turns them off and times the stop timers on the robot
+/// clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputWatch {
+    /// Wall time since the previous robot state arrived, s (`None`: unknown).
+    pub state_gap_s: Option<f64>,
+    /// Wall time since the newest wrench arrived, s (`None`: none yet, or unknown).
+    pub wrench_age_s: Option<f64>,
+    /// Robot states that arrived since the newest wrench, this one included.
+    pub states_since_wrench: u32,
+    /// Wall time since the newest plan arrived, s (`None`: none yet, or unknown).
+    pub plan_age_s: Option<f64>,
+}
+
+impl InputWatch {
+    /// No wall-clock information.
+    pub const NONE: Self = Self {
+        state_gap_s: None,
+        wrench_age_s: None,
+        states_since_wrench: 0,
+        plan_age_s: None,
+    };
+}
 
 /// Which limit clipped a command; index into [`DriverSnapshot::limit_counts`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -155,6 +206,45 @@ pub struct DriverSnapshot {
     pub limit_counts: [u64; 5],
     /// Commands refused by the final check.
     pub invalid_commands: u64,
+    /// Fault bits of every tick since the last [`Driver::take_window`] (a status window): a fault of one tick
+    /// is reported even when the status is sent ticks later.
+    pub window_faults: u32,
+    /// Largest measured force (norm) since the last [`Driver::take_window`], N.
+    pub peak_force_n: f64,
+    /// Measured force (norm) of the last tick with a fresh wrench, N.
+    pub force_n: f64,
+    /// The quasi-static force limit in force, N.
+    pub quasi_static_limit_n: f64,
+    /// The transient force limit in force, N.
+    pub transient_limit_n: f64,
+    /// Times the force crossed a limit (entering compliance, or a transient stop).
+    pub force_limit_events: u64,
+    /// Ticks with a clock fault (wrench stamped ahead, state stamped in the future, clock reset).
+    pub clock_faults: u64,
+    /// Robot clock resets.
+    pub clock_resets: u64,
+    /// Protective stops latched.
+    pub stops: u64,
+    /// Plans dropped before their expiry (clock reset, wall-clock plan watchdog, force event, stop release).
+    pub plans_invalidated: u64,
+}
+
+/// A clock that jumped ahead, waiting for confirmation: the last stamp on it and how many states in a row.
+#[derive(Debug, Clone, Copy)]
+struct PendingClock {
+    last_ns: u64,
+    count: u32,
+}
+
+/// How a state's stamp relates to the driver's robot clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ClockVerdict {
+    /// On the clock (or a small step back: dt 0).
+    Normal,
+    /// Too far ahead, not (yet) confirmed: the clock does not advance.
+    Future,
+    /// A jump back, or a confirmed jump ahead: the clock restarts at this stamp.
+    Reset,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -187,6 +277,23 @@ pub struct Driver {
     ramp: Option<Ramp>,
     last_good: Option<Command>,
     snapshot: DriverSnapshot,
+    /// Interval of the last tick that advanced the clock, s (a state stamped in the future integrates this).
+    last_dt: f64,
+    pending_clock: Option<PendingClock>,
+    compliant_mass: [f64; 6],
+    compliant_damping: [f64; 6],
+    /// Above the quasi-static limit: compliant until the force has stayed low for `force_limits.release_s`.
+    compliant: bool,
+    /// Time the force has stayed below the release level while compliant, s.
+    release_timer_s: f64,
+    /// A latched protective stop.
+    stopped: bool,
+    /// Time the inputs have been healthy during a stop, s.
+    stop_healthy_s: f64,
+    /// Time of the current hold for an input fault, s.
+    hold_time_s: f64,
+    /// A usable wrench has been seen (input-fault holds before the first one do not become stops).
+    seen_wrench: bool,
 }
 
 fn finite(values: &[f64]) -> bool {
@@ -242,6 +349,7 @@ impl Driver {
     /// A driver with `config` (validate it first: [`Config::validate`]).
     pub fn new(config: &Config) -> Self {
         let (safe_mass, safe_damping) = config.safe_gains();
+        let (quasi_static_limit_n, transient_limit_n) = config.force_limits.effective();
         Self {
             config: config.clone(),
             safe_mass,
@@ -258,6 +366,30 @@ impl Driver {
             plan: PlanBuffer::boxed(),
             ramp: None,
             last_good: None,
+            last_dt: 0.001,
+            pending_clock: None,
+            compliant_mass: [
+                config.force_limits.compliant_mass_kg,
+                config.force_limits.compliant_mass_kg,
+                config.force_limits.compliant_mass_kg,
+                safe_mass[3],
+                safe_mass[4],
+                safe_mass[5],
+            ],
+            compliant_damping: [
+                config.force_limits.compliant_damping_ns_per_m,
+                config.force_limits.compliant_damping_ns_per_m,
+                config.force_limits.compliant_damping_ns_per_m,
+                safe_damping[3],
+                safe_damping[4],
+                safe_damping[5],
+            ],
+            compliant: false,
+            release_timer_s: 0.0,
+            stopped: false,
+            stop_healthy_s: 0.0,
+            hold_time_s: 0.0,
+            seen_wrench: false,
             snapshot: DriverSnapshot {
                 stamp_ns: 0,
                 mode: DriverMode::Idle,
@@ -277,6 +409,16 @@ impl Driver {
                 limit_hits: 0,
                 limit_counts: [0; 5],
                 invalid_commands: 0,
+                window_faults: fault::NO_PLAN,
+                peak_force_n: 0.0,
+                force_n: 0.0,
+                quasi_static_limit_n,
+                transient_limit_n,
+                force_limit_events: 0,
+                clock_faults: 0,
+                clock_resets: 0,
+                stops: 0,
+                plans_invalidated: 0,
             },
         }
     }
@@ -296,10 +438,38 @@ impl Driver {
         self.snapshot.mode
     }
 
+    /// The snapshot, then starts a new status window: the window's faults and peak force start again from
+    /// this tick's. Allocates nothing.
+    pub fn take_window(&mut self) -> DriverSnapshot {
+        let s = self.snapshot;
+        self.snapshot.window_faults = self.snapshot.faults;
+        self.snapshot.peak_force_n = self.snapshot.force_n;
+        s
+    }
+
+    /// Adds fault bits found outside the core (the node's `wrench_late`, `wrench_decode_rejected`) to this
+    /// tick and window.
+    pub fn add_faults(&mut self, bits: u32) {
+        self.snapshot.faults |= bits;
+        self.snapshot.window_faults |= bits;
+    }
+
+    /// Drops the plan being rendered (counted in `plans_invalidated`); the next tick falls back.
+    fn drop_plan(&mut self) {
+        if self.plan.len > 0 {
+            self.plan.len = 0;
+            self.snapshot.plans_invalidated += 1;
+        }
+        self.ramp = None;
+    }
+
     /// Counts a rejected plan (for rejections found outside the core, such as decoding).
     pub fn count_reject(&mut self, reason: RejectReason, count: u64) {
         self.snapshot.reject_counts[reason.index()] += count;
         self.snapshot.plans_rejected += count;
+        if count > 0 {
+            self.snapshot.window_faults |= fault::PLAN_REJECTED;
+        }
     }
 
     /// Offers a plan loaded with [`PlanBuffer::load`]; checks it against the robot clock `now_ns` (not in the
@@ -340,6 +510,7 @@ impl Driver {
         }
         self.snapshot.mode = DriverMode::Stopped;
         self.snapshot.faults |= fault::STATE_STALE;
+        self.snapshot.window_faults |= fault::STATE_STALE;
         self.resuming = true;
     }
 
@@ -423,13 +594,72 @@ impl Driver {
         (0..3).all(|i| p[i] >= w.min_m[i] && p[i] <= w.max_m[i])
     }
 
-    /// One control tick for the robot state `state` and the latest wrench (if any). Allocates nothing.
+    /// One control tick for the robot state `state` and the latest wrench (if any), without wall-clock
+    /// information ([`InputWatch::NONE`]: no wall-clock watchdogs, stop timers on the robot clock). Allocates
+    /// nothing.
     ///
     /// `None` only when the driver has never seen a valid state (nothing to hold): send nothing.
     pub fn tick(&mut self, state: &StateInput, wrench: Option<&WrenchInput>) -> Option<Command> {
-        let now = state.stamp_ns;
+        self.tick_watched(state, wrench, &InputWatch::NONE)
+    }
+
+    /// How `stamp` relates to the robot clock (the newest stamp that advanced it); keeps track of a clock that
+    /// jumped ahead until the following states confirm or refute it.
+    fn classify_clock(&mut self, stamp: u64, watch: &InputWatch) -> ClockVerdict {
+        if !self.initialised {
+            return ClockVerdict::Normal;
+        }
+        let t = &self.config.timing;
+        let last = self.last_now_ns;
+        let back_ns = (t.max_dt_s * 1e9) as u64;
+        if stamp.saturating_add(back_ns) < last {
+            self.pending_clock = None;
+            return ClockVerdict::Reset;
+        }
+        let gap = watch.state_gap_s.unwrap_or(0.0).max(0.0);
+        let allowance = ((t.max_clock_jump_s + gap) * 1e9) as u64;
+        // After the robot state went stale the robot may have run on for any time: the restart takes its clock.
+        if self.resuming || stamp <= last.saturating_add(allowance) {
+            self.pending_clock = None;
+            return ClockVerdict::Normal;
+        }
+        // Too far ahead: one outlier, or a new clock that the next states will confirm.
+        let count = match self.pending_clock {
+            Some(p) if stamp >= p.last_ns && stamp <= p.last_ns.saturating_add(allowance) => p.count + 1,
+            _ => 1,
+        };
+        if count >= t.clock_confirm_ticks {
+            self.pending_clock = None;
+            ClockVerdict::Reset
+        } else {
+            self.pending_clock = Some(PendingClock {
+                last_ns: stamp,
+                count,
+            });
+            ClockVerdict::Future
+        }
+    }
+
+    /// One control tick, with what the node knows of its inputs on the wall clock (`watch`: the watchdogs
+    /// that hold whatever the stamps say, and the wall time the stop and release timers run on). Allocates
+    /// nothing.
+    ///
+    /// Order of precedence: a measured force above the quasi-static limit makes the driver compliant (zero
+    /// force reference, the compliant impedance at once) whenever it has a wrench to render; a protective stop
+    /// (latched by a force above the transient limit, or by an input-fault hold lasting `timing.fault_stop_s`)
+    /// brakes and holds; an input fault (wrench stale, silent, stamped ahead or invalid, state invalid or
+    /// stamped in the future) holds; otherwise the plan's step, or the fallback ramp.
+    ///
+    /// `None` only when the driver has never seen a valid state (nothing to hold): send nothing.
+    pub fn tick_watched(
+        &mut self,
+        state: &StateInput,
+        wrench: Option<&WrenchInput>,
+        watch: &InputWatch,
+    ) -> Option<Command> {
+        let stamp = state.stamp_ns;
         self.snapshot.ticks += 1;
-        self.snapshot.stamp_ns = now;
+        self.snapshot.stamp_ns = stamp;
         let mut faults = 0u32;
         let mut hits = [false; 5];
 
@@ -438,64 +668,87 @@ impl Driver {
             faults |= fault::STATE_INVALID;
             if !self.initialised {
                 self.snapshot.faults = faults;
+                self.snapshot.window_faults |= faults;
                 return None;
             }
         }
-        if (!self.initialised || self.resuming) && faults & fault::STATE_INVALID == 0 {
+
+        // The robot clock: a stamp far ahead does not move it until the next states confirm it; a jump back (a
+        // controller reboot, a restarted sim) drops every plan and restarts the admittance on the new clock.
+        let verdict = self.classify_clock(stamp, watch);
+        match verdict {
+            ClockVerdict::Normal => {}
+            ClockVerdict::Future => {
+                faults |= fault::STATE_STAMP_FUTURE;
+                self.snapshot.clock_faults += 1;
+            }
+            ClockVerdict::Reset => {
+                faults |= fault::CLOCK_RESET;
+                self.snapshot.clock_faults += 1;
+                self.snapshot.clock_resets += 1;
+                self.drop_plan();
+                self.pending_clock = None;
+                self.last_now_ns = stamp;
+                self.resuming = true;
+            }
+        }
+        let future = verdict == ClockVerdict::Future;
+        if (!self.initialised || self.resuming) && faults & fault::STATE_INVALID == 0 && !future {
             self.restart(state);
         }
-        let dt = if now > self.last_now_ns {
+        // The driver's now: the state's stamp, or the clock as it was for a state stamped in the future (which
+        // then integrates one tick of the last interval).
+        let now = if future { self.last_now_ns } else { stamp };
+        let dt = if future {
+            self.last_dt
+        } else if now > self.last_now_ns {
             ((now - self.last_now_ns) as f64 * 1e-9).min(self.config.timing.max_dt_s)
         } else {
             0.0
         };
+        if !future && dt > 0.0 {
+            self.last_dt = dt;
+        }
         self.last_now_ns = self.last_now_ns.max(now);
+        // The stop and release timers run on the robot clock, and on the wall clock (when the node gives it)
+        // while the robot clock stands still, each tick counting at most `max_dt_s`, so a stall of the inputs
+        // neither releases nor trips them at once.
+        let wall_dt = watch
+            .state_gap_s
+            .map_or(dt, |g| g.clamp(0.0, self.config.timing.max_dt_s));
+        let timer_dt = if dt > 0.0 && !future { dt } else { wall_dt };
+
+        // The plan's wall-clock watchdog: robot-clock validity cannot be trusted when the clock lies.
+        if let Some(age) = watch.plan_age_s
+            && self.plan.len > 0
+            && age > self.config.timing.plan_silent_s
+        {
+            self.drop_plan();
+            faults |= fault::PLAN_SILENT;
+        }
 
         // The acceleration limits bound the change of the *commanded* velocity: take it before a mass change
         // rescales the admittance's velocity below, so that rescaling counts against the same `a dt` budget.
         let v_prev: V3 = [self.velocity[0], self.velocity[1], self.velocity[2]];
         let w_prev: V3 = [self.velocity[3], self.velocity[4], self.velocity[5]];
 
-        // Gains: towards the plan's step, or along the fallback ramp; rate-limited either way (d).
-        let (target_m, target_d, target_f, mut mode) = self.targets(now, &mut faults);
-        let b = &self.config.bounds;
-        let rates = [
-            (b.mass_rate_kg_per_s, b.damping_rate_ns_per_m_per_s),
-            (b.inertia_rate_kg_m2_per_s, b.rot_damping_rate_per_s),
-        ];
-        let mut gain_limited = false;
-        for i in 0..6 {
-            let (mr, dr) = rates[i / 3];
-            let m_new = rate_limit(self.mass[i], target_m[i], mr * dt);
-            let d_new = rate_limit(self.damping[i], target_d[i], dr * dt);
-            gain_limited |= m_new != target_m[i] || d_new != target_d[i];
-            self.velocity[i] = velocity_after_mass_change(self.velocity[i], self.mass[i], m_new);
-            self.mass[i] = m_new;
-            self.damping[i] = d_new;
-            let fmax = if i < 3 {
-                self.config.limits.max_force_reference_n
-            } else {
-                self.config.limits.max_torque_reference_nm
-            };
-            let f = target_f[i].clamp(-fmax, fmax);
-            if f != target_f[i] {
-                hit(&mut faults, &mut hits, Limit::ForceReference);
-            }
-            self.force_reference[i] = f;
-        }
-        if gain_limited && dt > 0.0 {
-            // Only a plan's step change is a limit hit; the fallback ramp is designed to stay below the rates.
-            if mode == DriverMode::Mpc {
-                hit(&mut faults, &mut hits, Limit::GainRate);
-            }
-        }
-
-        // Wrench: stale or invalid means hold (b).
+        // Wrench: stale (robot clock), stamped ahead of the robot clock, silent (wall clock) or invalid means
+        // hold (b).
         let l = self.config.limits.clone();
-        let timeout_ns = (self.config.timing.wrench_timeout_s * 1e9) as u64;
-        let usable = match wrench {
+        let t = &self.config.timing;
+        let timeout_ns = (t.wrench_timeout_s * 1e9) as u64;
+        let ahead_ns = (t.max_clock_ahead_s * 1e9) as u64;
+        let (wrench_silent_s, fault_stop_s, stop_release_s) =
+            (t.wrench_silent_s, t.fault_stop_s, t.stop_release_s);
+        let mut measured_force = None;
+        let mut usable = match wrench {
             None => {
                 faults |= fault::WRENCH_STALE;
+                None
+            }
+            Some(w) if w.stamp_ns > now.saturating_add(ahead_ns) => {
+                faults |= fault::WRENCH_STAMP_AHEAD;
+                self.snapshot.clock_faults += 1;
                 None
             }
             Some(w) if now.saturating_sub(w.stamp_ns) > timeout_ns => {
@@ -505,7 +758,10 @@ impl Driver {
             Some(w) => {
                 let f = [w.wrench[0], w.wrench[1], w.wrench[2]];
                 let t = [w.wrench[3], w.wrench[4], w.wrench[5]];
+                // Beyond the plausible range it is no measurement (a sensor fault: hold), so no force limit
+                // reacts to it; validation keeps the transient limit below that range.
                 if finite(&w.wrench) && norm(f) <= l.max_wrench_force_n && norm(t) <= l.max_wrench_torque_nm {
+                    measured_force = Some(norm(f));
                     Some(w.wrench)
                 } else {
                     faults |= fault::WRENCH_INVALID;
@@ -513,13 +769,148 @@ impl Driver {
                 }
             }
         };
-        if faults & fault::WRENCH_STALE != 0 {
+        if watch.wrench_age_s.is_some_and(|a| a > wrench_silent_s) && watch.states_since_wrench >= 2 {
+            faults |= fault::WRENCH_SILENT;
+            usable = None;
+            measured_force = None;
+        }
+        if faults & (fault::WRENCH_STALE | fault::WRENCH_STAMP_AHEAD | fault::WRENCH_SILENT) != 0 {
             self.snapshot.wrench_stale += 1;
         }
         if faults & fault::WRENCH_INVALID != 0 {
             self.snapshot.wrench_invalid += 1;
         }
-        let holding = usable.is_none() || faults & fault::STATE_INVALID != 0;
+        if usable.is_some() {
+            self.seen_wrench = true;
+        }
+
+        // Force limits (ISO/TS 15066 Annex A by body region) on the measured force.
+        let (quasi_static, transient) = (
+            self.snapshot.quasi_static_limit_n,
+            self.snapshot.transient_limit_n,
+        );
+        let (release_fraction, release_s) = (
+            self.config.force_limits.release_fraction,
+            self.config.force_limits.release_s,
+        );
+        if let Some(f) = measured_force {
+            self.snapshot.force_n = f;
+            self.snapshot.peak_force_n = self.snapshot.peak_force_n.max(f);
+            if f > transient {
+                faults |= fault::FORCE_TRANSIENT;
+                if !self.stopped {
+                    self.stopped = true;
+                    self.snapshot.stops += 1;
+                    self.snapshot.force_limit_events += 1;
+                }
+                self.stop_healthy_s = 0.0;
+            }
+            if f > quasi_static {
+                faults |= fault::FORCE_QUASI_STATIC;
+                if !self.compliant {
+                    self.compliant = true;
+                    self.snapshot.force_limit_events += 1;
+                }
+                self.release_timer_s = 0.0;
+            } else if self.compliant {
+                if f < release_fraction * quasi_static {
+                    self.release_timer_s += timer_dt;
+                    if self.release_timer_s >= release_s {
+                        // Back to the safe impedance (fallback ramp from the compliant one); the plan that led
+                        // into the force is not resumed.
+                        self.compliant = false;
+                        self.release_timer_s = 0.0;
+                        self.drop_plan();
+                    }
+                } else {
+                    self.release_timer_s = 0.0;
+                }
+            }
+        }
+
+        // An input-fault hold that lasts becomes a protective stop (once the driver has had a wrench: before
+        // the first one, as while sensing tares at start-up, it has never moved).
+        let input_fault = usable.is_none() || future || faults & fault::STATE_INVALID != 0;
+        if input_fault && self.seen_wrench {
+            self.hold_time_s += timer_dt;
+            if self.hold_time_s >= fault_stop_s && !self.stopped {
+                self.stopped = true;
+                self.snapshot.stops += 1;
+                self.stop_healthy_s = 0.0;
+            }
+        } else {
+            self.hold_time_s = 0.0;
+        }
+        if self.stopped {
+            let healthy = !input_fault && !self.compliant && faults & fault::FORCE_TRANSIENT == 0;
+            if healthy {
+                self.stop_healthy_s += timer_dt;
+                if self.stop_healthy_s >= stop_release_s {
+                    self.stopped = false;
+                    self.stop_healthy_s = 0.0;
+                    self.drop_plan();
+                }
+            } else {
+                self.stop_healthy_s = 0.0;
+            }
+        }
+        if self.stopped {
+            faults |= fault::PROTECTIVE_STOP;
+        }
+
+        // Gains: towards the plan's step, or along the fallback ramp; rate-limited either way (d). Compliant:
+        // the compliant impedance and zero force reference at once (a lower mass keeps the velocity, a larger
+        // one the momentum, and less damping only lets the robot yield: no energy is added).
+        let (target_m, target_d, target_f, mut mode) = self.targets(now, &mut faults);
+        let b = &self.config.bounds;
+        let rates = [
+            (b.mass_rate_kg_per_s, b.damping_rate_ns_per_m_per_s),
+            (b.inertia_rate_kg_m2_per_s, b.rot_damping_rate_per_s),
+        ];
+        let mut gain_limited = false;
+        // During a protective stop the driver yields only while the force is above the quasi-static limit.
+        let yielding = self.compliant && (!self.stopped || faults & fault::FORCE_QUASI_STATIC != 0);
+        if yielding {
+            for i in 0..6 {
+                self.velocity[i] =
+                    velocity_after_mass_change(self.velocity[i], self.mass[i], self.compliant_mass[i]);
+                self.mass[i] = self.compliant_mass[i];
+                self.damping[i] = self.compliant_damping[i];
+                self.force_reference[i] = 0.0;
+            }
+            mode = DriverMode::Compliant;
+        } else {
+            for i in 0..6 {
+                let (mr, dr) = rates[i / 3];
+                let m_new = rate_limit(self.mass[i], target_m[i], mr * dt);
+                let d_new = rate_limit(self.damping[i], target_d[i], dr * dt);
+                gain_limited |= m_new != target_m[i] || d_new != target_d[i];
+                self.velocity[i] = velocity_after_mass_change(self.velocity[i], self.mass[i], m_new);
+                self.mass[i] = m_new;
+                self.damping[i] = d_new;
+                let fmax = if i < 3 {
+                    self.config.limits.max_force_reference_n
+                } else {
+                    self.config.limits.max_torque_reference_nm
+                };
+                let f = target_f[i].clamp(-fmax, fmax);
+                if f != target_f[i] {
+                    hit(&mut faults, &mut hits, Limit::ForceReference);
+                }
+                self.force_reference[i] = f;
+            }
+        }
+        if gain_limited && dt > 0.0 {
+            // Only a plan's step change is a limit hit; the fallback ramp is designed to stay below the rates.
+            if mode == DriverMode::Mpc {
+                hit(&mut faults, &mut hits, Limit::GainRate);
+            }
+        }
+
+        let holding = usable.is_none() || input_fault || (self.stopped && !yielding);
+        // A hold on a robot clock that does not move (stamps repeated: a stalled or lying clock) still brakes,
+        // on the wall clock.
+        let dt = if holding && dt == 0.0 { wall_dt } else { dt };
 
         let (mut v, mut w) = match usable {
             Some(f) if !holding => {
@@ -538,7 +929,11 @@ impl Driver {
                 ([out[0], out[1], out[2]], [out[3], out[4], out[5]])
             }
             _ => {
-                mode = DriverMode::Hold;
+                mode = if self.stopped {
+                    DriverMode::Stopped
+                } else {
+                    DriverMode::Hold
+                };
                 (
                     brake(v_prev, l.max_acceleration_m_s2 * dt),
                     brake(w_prev, l.max_angular_acceleration_rad_s2 * dt),
@@ -607,12 +1002,12 @@ impl Driver {
         let orientation = q_normalize(q_mul(q_exp(scale(w, dt)), self.orientation));
         let at_rest = norm(v) == 0.0 && norm(w) == 0.0;
         let mut command = Command {
-            stamp_ns: now,
+            stamp_ns: stamp,
             position,
             orientation,
             linear_velocity: v,
             angular_velocity: w,
-            mode: if mode == DriverMode::Hold && at_rest {
+            mode: if matches!(mode, DriverMode::Hold | DriverMode::Stopped) && at_rest {
                 CommandMode::Hold
             } else {
                 CommandMode::Follow
@@ -629,7 +1024,7 @@ impl Driver {
                     let v = brake(good.linear_velocity, l.max_acceleration_m_s2 * dt);
                     let w = brake(good.angular_velocity, l.max_angular_acceleration_rad_s2 * dt);
                     Command {
-                        stamp_ns: now,
+                        stamp_ns: stamp,
                         position: add(good.position, scale(v, dt)),
                         linear_velocity: v,
                         angular_velocity: w,
@@ -638,7 +1033,7 @@ impl Driver {
                     }
                 }
                 None => Command {
-                    stamp_ns: now,
+                    stamp_ns: stamp,
                     position: state.position,
                     orientation: q_normalize(state.orientation),
                     linear_velocity: [0.0; 3],
@@ -682,6 +1077,7 @@ impl Driver {
         s.damping = self.damping;
         s.force_reference = self.force_reference;
         s.faults = faults;
+        s.window_faults |= faults;
         Some(command)
     }
 }

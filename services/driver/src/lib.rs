@@ -4,8 +4,13 @@
 //! force reference `f_r`, mass `M` and damping `D` of the planner's time-indexed [`ImpedancePlan`] step
 //! `k = floor((now - t0) / step_dt)`, integrated semi-implicitly (eq. 5) into the commanded pose and twist.
 //! Around that law it enforces: fallback to a safe impedance along a smooth ramp when the plan expires, hold
-//! when the wrench is stale or invalid, stop when the robot state is stale, limits on force reference,
-//! velocity, acceleration, workspace and gain rates, and refusal of bad plans with the reason counted.
+//! when the wrench is stale, stamped ahead of the robot clock, silent on the wall clock or invalid, and a
+//! protective stop when such a hold lasts; stop when the robot state is stale; a robot clock that jumps back
+//! drops every plan and carries on with the new clock, a state stamped far in the future does not move the
+//! clock; per-body-region force limits (ISO/TS 15066 Annex A): compliant above the quasi-static limit, a
+//! protective stop above the transient one; limits on force reference, velocity, acceleration, workspace and
+//! gain rates; refusal of bad plans with the reason counted, and [`check_envelope`]: the planner's bounds
+//! within the driver's.
 //!
 //! - [`Driver`]: the pure core, [`Driver::tick`] (no I/O, `now` from the state's stamp, allocation-free).
 //! - [`PlanBuffer`]: a preallocated plan, filled and checked off the real-time thread ([`PlanBuffer::load`]).
@@ -44,18 +49,22 @@ pub mod admittance;
 pub mod bench;
 mod config;
 mod driver;
+mod envelope;
+mod force_limits;
 mod math;
 pub mod node;
 mod plan;
 pub mod timing;
 
 pub use config::{
-    Bounds, Config, ConfigError, Fallback, Integrator, Limits, PlanRules, RotationMode, SafeImpedance,
-    Timing, Workspace,
+    Bounds, Config, ConfigError, Fallback, ForceLimits, Integrator, Limits, PlanRules, RotationMode,
+    SafeImpedance, Timing, Workspace,
 };
 pub use driver::{
-    Command, Driver, DriverSnapshot, FAULT_NAMES, LIMIT_NAMES, Limit, RESUME_TOLERANCE_M, StateInput,
-    WrenchInput, command_is_safe, fault,
+    Command, Driver, DriverSnapshot, FAULT_NAMES, InputWatch, LIMIT_NAMES, Limit, RESUME_TOLERANCE_M,
+    StateInput, WrenchInput, command_is_safe, fault,
 };
+pub use envelope::{EnvelopeError, PlannerEnvelope, check_envelope};
+pub use force_limits::{BodyRegion, RegionLimit};
 pub use node::{Error, run};
 pub use plan::{PlanBuffer, PlanStep, RejectReason};

@@ -27,13 +27,13 @@ use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use comanip_bus::{Bus, BusError, Shutdown, SubscriberStats};
-use comanip_protocol::msgs::{DriverMode, DriverStatus, LoopTiming, RobotCommand, RobotState};
+use comanip_protocol::msgs::{DriverFault, DriverMode, DriverStatus, LoopTiming, RobotCommand, RobotState};
 use comanip_protocol::ros::{Header, Point, Pose, Quaternion, Time, Twist, Vector3, Wrench};
 use comanip_protocol::streams;
 use thiserror::Error;
 
 use crate::config::{Config, ConfigError};
-use crate::driver::{Command, Driver, DriverSnapshot, FAULT_NAMES, StateInput, WrenchInput};
+use crate::driver::{Command, Driver, DriverSnapshot, InputWatch, StateInput, WrenchInput};
 use crate::plan::{PlanBuffer, RejectReason};
 use crate::timing::LoopStats;
 
@@ -257,9 +257,10 @@ fn fill(msg: &mut RobotCommand, command: &Command) {
     msg.sequence += 1;
 }
 
-/// The `DriverStatus` message for a snapshot (allocates: status thread only). `wrench_late_in_window`: ticks
-/// of the window that waited `timing.wrench_sync_s` in vain for the wrench of their instant (fault
-/// `wrench_late` when any did); `wrench_late_total`: such ticks since start.
+/// The `DriverStatus` message for a snapshot (allocates: status thread only). The faults are those of the
+/// snapshot's window ([`DriverSnapshot::window_faults`]), with `wrench_decode_rejected` when the bus refused
+/// wrench payloads in the window and `wrench_late` when `wrench_late_in_window` ticks waited
+/// `timing.wrench_sync_s` in vain for the wrench of their instant; `wrench_late_total`: such ticks since start.
 pub fn status_message(
     snapshot: &DriverSnapshot,
     timing: LoopTiming,
@@ -268,18 +269,16 @@ pub fn status_message(
     wrench_late_in_window: u64,
     wrench_late_total: u64,
 ) -> DriverStatus {
-    let mut faults: Vec<String> = FAULT_NAMES
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| snapshot.faults & (1 << i) != 0)
-        .map(|(_, n)| (*n).to_owned())
-        .collect();
+    let mut flags = u64::from(snapshot.window_faults);
     if wrench_decode_rejects_in_window {
-        faults.push("wrench_decode_rejected".to_owned());
+        flags |= DriverFault::WrenchDecodeRejected.bit();
     }
     if wrench_late_in_window > 0 {
-        faults.push("wrench_late".to_owned());
+        flags |= DriverFault::WrenchLate.bit();
     }
+    let faults: Vec<String> = DriverFault::in_flags(flags)
+        .map(|f| f.name().to_owned())
+        .collect();
     let mut reject_counts = snapshot.reject_counts;
     reject_counts[RejectReason::Decode.index()] += plan_decode_rejects;
     DriverStatus {
@@ -300,6 +299,14 @@ pub fn status_message(
         limit_hits: snapshot.limit_hits,
         wrench_late: wrench_late_total,
         timing,
+        fault_flags: flags,
+        peak_force_n: snapshot.peak_force_n,
+        quasi_static_limit_n: snapshot.quasi_static_limit_n,
+        transient_limit_n: snapshot.transient_limit_n,
+        force_limit_events: snapshot.force_limit_events,
+        clock_faults: snapshot.clock_faults,
+        clock_resets: snapshot.clock_resets,
+        stops: snapshot.stops,
     }
 }
 
@@ -310,7 +317,9 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
     let _alive = bus.declare_alive("driver")?;
 
     let states = Arc::new(Mailbox::<StateInput>::new());
-    let wrenches = Arc::new(Mailbox::<WrenchInput>::new());
+    // The wrench with a count of the wrenches received, so the driver thread tells a new one from a repeat
+    // whatever its stamp says (the wall-clock watchdog).
+    let wrenches = Arc::new(Mailbox::<(WrenchInput, u64)>::new());
     let plans = Arc::new(Mutex::new(PlanMailbox {
         fresh: false,
         buffer: PlanBuffer::boxed(),
@@ -325,12 +334,17 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
 
     let w = Arc::clone(&wrenches);
     let wrench_stats = Arc::new(SubscriberStats::default());
+    let received = std::sync::atomic::AtomicU64::new(0);
     let _wrench_sub =
         bus.subscribe_with_stats(&streams::SENSING_WRENCH, Arc::clone(&wrench_stats), move |r| {
-            w.post(WrenchInput {
-                stamp_ns: r.message.header.stamp.as_nanos(),
-                wrench: r.message.wrench.to_array(),
-            });
+            let count = received.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            w.post((
+                WrenchInput {
+                    stamp_ns: r.message.header.stamp.as_nanos(),
+                    wrench: r.message.wrench.to_array(),
+                },
+                count,
+            ));
         })?;
 
     let p = Arc::clone(&plans);
@@ -416,14 +430,18 @@ fn control_loop(
     config: &Config,
     shutdown: &Shutdown,
     states: &Mailbox<StateInput>,
-    wrenches: &Mailbox<WrenchInput>,
+    wrenches: &Mailbox<(WrenchInput, u64)>,
     plans: &Mutex<PlanMailbox>,
     status: &ReportQueue<StatusReport, STATUS_QUEUE>,
     mut sink: CommandSink<'_>,
 ) -> Result<(), Error> {
     let mut driver = Driver::new(config);
     let mut stats = LoopStats::default();
-    let mut wrench: Option<WrenchInput> = None;
+    let mut wrench: Option<(WrenchInput, u64)> = None;
+    // The wall-clock watchdogs: when the newest wrench and plan arrived, and states since that wrench.
+    let mut wrench_seen: Option<(u64, Instant)> = None;
+    let mut states_since_wrench = 0u32;
+    let mut plan_at: Option<Instant> = None;
     let state_timeout = Duration::from_secs_f64(config.timing.state_timeout_s);
     let status_period = Duration::from_secs_f64(1.0 / config.timing.status_rate_hz);
     let budget_ns = (config.timing.compute_budget_us * 1e3) as u64;
@@ -445,7 +463,7 @@ fn control_loop(
                 last_status = Instant::now();
                 reported_mode = driver.mode();
                 status.post(StatusReport {
-                    snapshot: driver.snapshot(),
+                    snapshot: driver.take_window(),
                     timing: stats.report(),
                     wrench_late,
                     wrench_late_total,
@@ -456,10 +474,11 @@ fn control_loop(
         };
         seen_state = true;
         let start = Instant::now();
+        let mut state_gap_s = None;
         if let Some(previous) = last_start {
-            stats
-                .period
-                .record(start.duration_since(previous).as_nanos() as u64);
+            let gap = start.duration_since(previous);
+            stats.period.record(gap.as_nanos() as u64);
+            state_gap_s = Some(gap.as_secs_f64());
         }
         last_start = Some(start);
 
@@ -469,7 +488,7 @@ fn control_loop(
                 wrench = latest;
             }
         } else {
-            let (latest, timed_out) = wrenches.copy_when(wrench_sync, |w| w.stamp_ns >= state.stamp_ns);
+            let (latest, timed_out) = wrenches.copy_when(wrench_sync, |w| w.0.stamp_ns >= state.stamp_ns);
             wrench = latest;
             if timed_out {
                 wrench_late += 1;
@@ -477,10 +496,18 @@ fn control_loop(
             }
         }
         let compute_start = Instant::now();
+        states_since_wrench = states_since_wrench.saturating_add(1);
+        if let Some((_, count)) = wrench
+            && wrench_seen.is_none_or(|(seen, _)| seen != count)
+        {
+            wrench_seen = Some((count, compute_start));
+            states_since_wrench = 1;
+        }
 
         if let Ok(mut mail) = plans.try_lock() {
             if mail.fresh {
                 mail.fresh = false;
+                plan_at = Some(compute_start);
                 // A refused plan is counted inside the core.
                 let _ = driver.offer_plan(&mut mail.buffer, state.stamp_ns);
             }
@@ -491,7 +518,13 @@ fn control_loop(
                 }
             }
         }
-        let command = driver.tick(&state, wrench.as_ref());
+        let watch = InputWatch {
+            state_gap_s,
+            wrench_age_s: wrench_seen.map(|(_, at)| compute_start.duration_since(at).as_secs_f64()),
+            states_since_wrench,
+            plan_age_s: plan_at.map(|at| compute_start.duration_since(at).as_secs_f64()),
+        };
+        let command = driver.tick_watched(&state, wrench.as_ref().map(|(w, _)| w), &watch);
         if let Some(command) = command {
             sink.send(&command);
         }
@@ -514,6 +547,8 @@ fn control_loop(
             last_status = Instant::now();
             reported_mode = mode;
             stats.reset_window();
+            // The report carried the window's faults and peak force; the next window starts here.
+            let _ = driver.take_window();
             wrench_late = 0;
         }
     }

@@ -6,7 +6,8 @@ use std::time::{Duration, Instant};
 
 use comanip_bus::{Bus, ConnectArgs, Publisher, RawPublisher, Receiver, Shutdown};
 use comanip_protocol::msgs::{
-    DriverMode, DriverStatus, ImpedancePlan, ImpedanceStep, RobotCommand, RobotState, SensingStatus,
+    DriverFault, DriverMode, DriverStatus, ImpedancePlan, ImpedanceStep, RobotCommand, RobotState,
+    SensingFault, SensingStatus,
 };
 use comanip_protocol::ros::{Header, Point, Pose, Quaternion, Time, Twist, Vector3, Wrench, WrenchStamped};
 use comanip_protocol::streams;
@@ -281,7 +282,7 @@ fn without_a_plan_the_person_moves_the_tool_at_the_safe_impedance() {
         assert_eq!(s.mode, DriverMode::Fallback, "{s:?}");
         assert_eq!(s.mass[0], 10.0);
         assert_eq!(s.damping[2], 600.0);
-        assert!(s.faults.iter().any(|f| f == "no_plan"));
+        assert!(s.has_fault(DriverFault::NoPlan));
     }
     let timing = late.last().expect("some").timing;
     assert!(timing.compute_p50_us > 0.0);
@@ -331,7 +332,7 @@ fn a_plan_that_stops_coming_falls_back_within_50_ms() {
         .find(|s| s.header.stamp.as_nanos() <= last_expiry)
         .expect("a status before expiry");
     assert_eq!(before.mode, DriverMode::Mpc);
-    assert!(fallback.faults.iter().any(|f| f == "plan_expired"));
+    assert!(fallback.has_fault(DriverFault::PlanExpired));
     let end = log.last().expect("statuses");
     assert_eq!(end.plans_accepted, 20);
     assert_eq!(end.mode, DriverMode::Fallback);
@@ -363,7 +364,7 @@ fn a_change_of_mode_is_reported_at_once_not_at_the_status_rate() {
         .expect("fallback after expiry");
     let delay_ms = (fallback.header.stamp.as_nanos() - expiry) as f64 / 1e6;
     assert!(delay_ms <= 2.0, "fallback reported {delay_ms} ms after expiry");
-    assert!(fallback.faults.iter().any(|f| f == "plan_expired"));
+    assert!(fallback.has_fault(DriverFault::PlanExpired));
     // Only the changes and the periodic reports: no status per tick.
     assert!(log.len() < 10, "{} statuses in 0.6 s at 2 Hz", log.len());
     eprintln!(
@@ -400,19 +401,16 @@ fn nan_wrench_makes_the_driver_hold_and_report_it() {
     assert!(!during.is_empty());
     for s in &during {
         assert_eq!(s.mode, DriverMode::Hold, "{s:?}");
-        assert!(s.faults.iter().any(|f| f == "wrench_stale"), "{:?}", s.faults);
+        assert!(s.has_fault(DriverFault::WrenchStale), "{:?}", s.faults);
     }
-    assert!(
-        log.iter()
-            .any(|s| s.faults.iter().any(|f| f == "wrench_decode_rejected"))
-    );
+    assert!(log.iter().any(|s| s.has_fault(DriverFault::WrenchDecodeRejected)));
     let end = log.last().expect("statuses");
     assert_eq!(end.mode, DriverMode::Fallback, "recovers once the wrench is back");
     assert!(end.wrench_stale >= 90);
     assert!(
         sensing_faults
             .iter()
-            .any(|s| s.faults.iter().any(|f| f == "decode_rejected") && s.rejected >= 100),
+            .any(|s| s.has_fault(SensingFault::DecodeRejected) && s.rejected >= 100),
         "sensing reports the rejected samples"
     );
 }
@@ -458,11 +456,7 @@ fn silent_robot_state_stops_the_driver_and_it_resumes() {
         .cloned()
         .expect("a stopped status");
     assert!(stopped.state_stale >= 1);
-    assert!(
-        stopped.faults.iter().any(|f| f == "state_stale"),
-        "{:?}",
-        stopped.faults
-    );
+    assert!(stopped.has_fault(DriverFault::StateStale), "{:?}", stopped.faults);
     let missed_before = cell.missed_commands;
     cell.run_for(0.3);
     let missed = cell.missed_commands - missed_before;
@@ -528,7 +522,7 @@ fn ticks_whose_wrench_never_comes_are_counted_late() {
     assert!(
         log.iter()
             .filter(|s| s.header.stamp.as_nanos() > start * 1_000_000)
-            .any(|s| s.faults.iter().any(|f| f == "wrench_late")),
+            .any(|s| s.has_fault(DriverFault::WrenchLate)),
         "no wrench_late fault reported"
     );
     // A count, never going down.
