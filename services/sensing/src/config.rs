@@ -99,8 +99,13 @@ impl Default for Plausibility {
 pub struct Config {
     /// Raw samples averaged for the start-up tare (tool at rest, nobody touching it). Default 200; in [1, 10000].
     pub tare_samples: u32,
-    /// Samples taken while the tool moves faster than this are left out of a tare, m/s. Default 0.02; in (0, 1].
+    /// Samples taken while the tool moves faster than this are left out of the start-up tare and refuse a
+    /// requested one, m/s. Default 0.02; in (0, 1].
     pub tare_max_speed_m_s: f64,
+    /// A requested tare is refused when the force with the old bias removed exceeds this (someone pushes, the
+    /// tool touches something): a tare under load would set a phantom bias and the robot would then move with no
+    /// one pushing, N. Default 5; in (0, 100].
+    pub tare_max_force_n: f64,
     /// Raw sample rate, Hz (for the filter coefficients). Default 1000; in [10, 100000].
     pub sample_rate_hz: f64,
     /// Low-pass cut-off, Hz. Default 100; in (0, sample_rate_hz / 2).
@@ -120,6 +125,7 @@ impl Default for Config {
         Self {
             tare_samples: 200,
             tare_max_speed_m_s: 0.02,
+            tare_max_force_n: 5.0,
             sample_rate_hz: 1000.0,
             cutoff_hz: 100.0,
             stale_timeout_s: 0.01,
@@ -183,6 +189,7 @@ impl Config {
     pub fn validate(&self) -> Result<(), ConfigError> {
         count("tare_samples", self.tare_samples, 1, 10_000)?;
         open_closed("tare_max_speed_m_s", self.tare_max_speed_m_s, 1.0)?;
+        open_closed("tare_max_force_n", self.tare_max_force_n, 100.0)?;
         closed("sample_rate_hz", self.sample_rate_hz, 10.0, 100_000.0)?;
         let nyquist = self.sample_rate_hz / 2.0;
         check(

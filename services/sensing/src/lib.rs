@@ -2,8 +2,10 @@
 //!
 //! Per raw sample: plausibility (finite, in range, not saturated, no jump; an implausible sample is not
 //! forwarded), tool gravity compensation (payload mass and centre of mass in the sensor frame, following the
-//! tool's orientation), tare (the mean of the first samples at rest, and on request), transform into the control
-//! frame (robot base frame, torque about the control point) and a 2nd-order Butterworth low-pass.
+//! tool's orientation), tare (the mean of the first samples at rest, and on request: a requested tare is
+//! refused while the force is above `tare_max_force_n` or the tool moves, and every tare is logged and reported
+//! on `sensing/status` with the old and the new bias), transform into the control frame (robot base frame,
+//! torque about the control point) and a 2nd-order Butterworth low-pass.
 //!
 //! - [`Sensing`]: the pure pipeline, [`Sensing::process`] (no I/O, allocation-free).
 //! - [`Butterworth2`]: the filter.
@@ -46,4 +48,6 @@ mod pipeline;
 pub use config::{Config, ConfigError, Plausibility, Tool};
 pub use filter::Butterworth2;
 pub use node::{Error, run};
-pub use pipeline::{FAULT_NAMES, Implausible, Outcome, RawSample, Sensing, SensingSnapshot, fault};
+pub use pipeline::{
+    FAULT_NAMES, Implausible, Outcome, RawSample, Sensing, SensingSnapshot, TareEvent, TareRefusal, fault,
+};

@@ -6,13 +6,13 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use comanip_bus::{Bus, BusError, Shutdown};
-use comanip_protocol::msgs::SensingStatus;
+use comanip_protocol::msgs::{SensingFault, SensingStatus};
 use comanip_protocol::ros::{Header, Time, Wrench, WrenchStamped};
 use comanip_protocol::streams;
 use thiserror::Error;
 
 use crate::config::{Config, ConfigError};
-use crate::pipeline::{FAULT_NAMES, Outcome, RawSample, Sensing, SensingSnapshot, fault};
+use crate::pipeline::{Outcome, RawSample, Sensing, SensingSnapshot, TareEvent, fault};
 
 /// Frame of the output wrench.
 pub const CONTROL_FRAME: &str = "base";
@@ -38,17 +38,43 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 /// The `SensingStatus` message of a snapshot, stamped `stamp_ns`; `decode_rejected` adds the raw samples the
 /// bus dropped (undecodable or NaN) to the rejected count.
 pub fn status_message(snapshot: &SensingSnapshot, stamp_ns: u64, decode_rejected: u64) -> SensingStatus {
+    let flags = u64::from(snapshot.faults);
     SensingStatus {
         header: Header::new(Time::from_nanos(stamp_ns), "sensor"),
         bias: Wrench::from_array(snapshot.bias),
         samples: snapshot.samples + decode_rejected,
         rejected: snapshot.rejected + decode_rejected,
-        faults: FAULT_NAMES
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| snapshot.faults & (1 << i) != 0)
-            .map(|(_, n)| (*n).to_owned())
+        faults: SensingFault::in_flags(flags)
+            .map(|f| f.name().to_owned())
             .collect(),
+        fault_flags: flags,
+        previous_bias: Wrench::from_array(snapshot.previous_bias),
+        tares: snapshot.tares,
+        tares_refused: snapshot.tares_refused,
+    }
+}
+
+/// The log line of a tare's outcome (stderr: operators see every tare with the old and the new bias).
+pub fn tare_log_line(event: &TareEvent) -> String {
+    let w = |b: &[f64; 6]| {
+        format!(
+            "[{:.3}, {:.3}, {:.3} N; {:.4}, {:.4}, {:.4} N m]",
+            b[0], b[1], b[2], b[3], b[4], b[5]
+        )
+    };
+    match event {
+        TareEvent::Accepted { old_bias, new_bias } => {
+            format!("sensing: tare done, bias {} -> {}", w(old_bias), w(new_bias))
+        }
+        TareEvent::Refused {
+            reason,
+            force_n,
+            speed_m_s,
+            bias,
+        } => format!(
+            "sensing: tare refused ({reason:?}: force {force_n:.2} N, speed {speed_m_s:.4} m/s), bias kept {}",
+            w(bias)
+        ),
     }
 }
 
@@ -80,6 +106,7 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
     let mut last_status = Instant::now();
     let mut last_stamp = 0u64;
     let mut decode_seen = 0u64;
+    let mut last_tare: Option<TareEvent> = None;
     let wait = stale_after.min(status_period).min(Duration::from_millis(5));
 
     while !shutdown.is_triggered() {
@@ -100,6 +127,13 @@ pub fn run(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<(), Error>
                 stamp_ns: stamp,
                 wrench: sample.message.wrench.to_array(),
             });
+            let event = sensing.last_tare();
+            if event != last_tare {
+                last_tare = event;
+                if let Some(e) = &event {
+                    eprintln!("{}", tare_log_line(e));
+                }
+            }
             if let Outcome::Wrench(w) = outcome {
                 out.header.stamp = sample.message.header.stamp;
                 out.wrench = Wrench::from_array(w);

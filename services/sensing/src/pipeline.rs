@@ -7,6 +7,8 @@
 //! external wrench on the tool without the payload weight, in the robot base frame, torque about the control
 //! point (`tool.sensor_to_tcp_m` from the sensor origin).
 
+use comanip_protocol::msgs::SensingFault;
+
 use crate::config::Config;
 use crate::filter::Butterworth2;
 use crate::math::{Quat, V3, cross, norm, q_normalize, rotate, rotate_inv, scale, sub};
@@ -46,37 +48,78 @@ pub enum Outcome {
     Rejected(Implausible),
 }
 
-/// Fault bits of [`SensingSnapshot::faults`]; names in [`FAULT_NAMES`].
+/// Fault bits of [`SensingSnapshot::faults`]: bit `i` is the protocol's [`SensingFault`] `i` (names in
+/// [`FAULT_NAMES`], as `SensingStatus.faults` reports them).
 pub mod fault {
+    use comanip_protocol::msgs::SensingFault;
+
+    const fn bit(f: SensingFault) -> u32 {
+        1 << f as u8
+    }
     /// No raw sample within the stale timeout (set by the node's wall-clock watchdog).
-    pub const STALE: u32 = 1 << 0;
+    pub const STALE: u32 = bit(SensingFault::Stale);
     /// The start-up tare has not completed.
-    pub const NOT_TARED: u32 = 1 << 1;
+    pub const NOT_TARED: u32 = bit(SensingFault::NotTared);
     /// No robot state seen (no orientation for gravity compensation).
-    pub const NO_ROBOT_STATE: u32 = 1 << 2;
+    pub const NO_ROBOT_STATE: u32 = bit(SensingFault::NoRobotState);
     /// A non-finite sample was seen in the window.
-    pub const NON_FINITE: u32 = 1 << 3;
+    pub const NON_FINITE: u32 = bit(SensingFault::ImplausibleNonFinite);
     /// An out-of-range sample was seen in the window.
-    pub const OUT_OF_RANGE: u32 = 1 << 4;
+    pub const OUT_OF_RANGE: u32 = bit(SensingFault::ImplausibleOutOfRange);
     /// A saturated sample was seen in the window.
-    pub const SATURATED: u32 = 1 << 5;
+    pub const SATURATED: u32 = bit(SensingFault::ImplausibleSaturated);
     /// A jump was seen in the window.
-    pub const JUMP: u32 = 1 << 6;
+    pub const JUMP: u32 = bit(SensingFault::ImplausibleJump);
     /// The bus rejected samples it could not decode or validate (NaN) in the window (set by the node).
-    pub const DECODE_REJECTED: u32 = 1 << 7;
+    pub const DECODE_REJECTED: u32 = bit(SensingFault::DecodeRejected);
+    /// A tare was refused in the window: the force was above `tare_max_force_n`.
+    pub const TARE_REFUSED_FORCE: u32 = bit(SensingFault::TareRefusedForce);
+    /// A tare was refused in the window: the tool moved.
+    pub const TARE_REFUSED_MOTION: u32 = bit(SensingFault::TareRefusedMotion);
 }
 
 /// Names of the fault bits, bit `i` at index `i`.
-pub const FAULT_NAMES: [&str; 8] = [
-    "stale",
-    "not_tared",
-    "no_robot_state",
-    "implausible_non_finite",
-    "implausible_out_of_range",
-    "implausible_saturated",
-    "implausible_jump",
-    "decode_rejected",
-];
+pub const FAULT_NAMES: [&str; SensingFault::ALL.len()] = {
+    let mut names = [""; SensingFault::ALL.len()];
+    let mut i = 0;
+    while i < names.len() {
+        names[i] = SensingFault::ALL[i].name();
+        i += 1;
+    }
+    names
+};
+
+/// Why a requested tare was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TareRefusal {
+    /// The force (with the old bias removed) was above `tare_max_force_n`: someone pushes, or the tool touches.
+    Force,
+    /// The tool moved faster than `tare_max_speed_m_s`.
+    Motion,
+}
+
+/// The last tare's outcome, for the log and `sensing/status`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TareEvent {
+    /// A tare completed: the old and the new bias (sensor frame).
+    Accepted {
+        /// Bias before.
+        old_bias: [f64; 6],
+        /// Bias now.
+        new_bias: [f64; 6],
+    },
+    /// A requested tare was refused; the bias is unchanged.
+    Refused {
+        /// Why.
+        reason: TareRefusal,
+        /// The force (old bias removed) of the sample that refused it, N.
+        force_n: f64,
+        /// The tool's speed then, m/s.
+        speed_m_s: f64,
+        /// The bias kept.
+        bias: [f64; 6],
+    },
+}
 
 /// Counters and state of the pipeline.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,6 +134,10 @@ pub struct SensingSnapshot {
     pub rejected_by_kind: [u64; 4],
     /// Tares completed.
     pub tares: u64,
+    /// Requested tares refused (force above `tare_max_force_n`, or the tool moving).
+    pub tares_refused: u64,
+    /// The bias before the last completed tare (sensor frame).
+    pub previous_bias: [f64; 6],
     /// Fault bits ([`fault`]): conditions now plus implausible kinds seen since the last
     /// [`Sensing::take_window_faults`].
     pub faults: u32,
@@ -101,6 +148,8 @@ struct Tare {
     target: u32,
     count: u32,
     sum: [f64; 6],
+    /// A requested tare (not the start-up one): refused under load or motion rather than taken.
+    checked: bool,
 }
 
 /// The pipeline. Build with [`Sensing::new`]; feed it the robot orientation ([`Sensing::set_pose`]) and every
@@ -123,6 +172,9 @@ pub struct Sensing {
     rejected: u64,
     rejected_by_kind: [u64; 4],
     tares: u64,
+    tares_refused: u64,
+    previous_bias: [f64; 6],
+    last_tare: Option<TareEvent>,
 }
 
 impl Sensing {
@@ -140,6 +192,7 @@ impl Sensing {
                 target: config.tare_samples,
                 count: 0,
                 sum: [0.0; 6],
+                checked: false,
             }),
             filters: [filter; 6],
             filter_primed: false,
@@ -151,6 +204,9 @@ impl Sensing {
             rejected: 0,
             rejected_by_kind: [0; 4],
             tares: 0,
+            tares_refused: 0,
+            previous_bias: [0.0; 6],
+            last_tare: None,
         }
     }
 
@@ -167,13 +223,21 @@ impl Sensing {
     }
 
     /// Starts a tare over the next `samples` accepted samples (at rest, nobody touching the tool); the output
-    /// keeps using the old bias meanwhile.
+    /// keeps using the old bias meanwhile. Once the start-up tare is done, a sample whose force (old bias
+    /// removed) is above `tare_max_force_n`, or taken while the tool moves faster than `tare_max_speed_m_s`,
+    /// refuses the tare: the bias stays as it was ([`Sensing::last_tare`]).
     pub fn request_tare(&mut self, samples: u32) {
         self.tare = Some(Tare {
             target: samples.max(1),
             count: 0,
             sum: [0.0; 6],
+            checked: self.tared,
         });
+    }
+
+    /// The outcome of the last tare, if any.
+    pub fn last_tare(&self) -> Option<TareEvent> {
+        self.last_tare
     }
 
     /// Whether a tare is collecting samples.
@@ -257,20 +321,56 @@ impl Sensing {
         }
 
         if let Some(tare) = &mut self.tare {
-            if self.speed <= self.config.tare_max_speed_m_s {
-                for (sum, c) in tare.sum.iter_mut().zip(compensated) {
-                    *sum += c;
-                }
-                tare.count += 1;
-            }
-            if tare.count >= tare.target {
-                let n = f64::from(tare.count);
-                for i in 0..6 {
-                    self.bias[i] = tare.sum[i] / n;
-                }
+            let moving = self.speed > self.config.tare_max_speed_m_s;
+            let external = norm([
+                compensated[0] - self.bias[0],
+                compensated[1] - self.bias[1],
+                compensated[2] - self.bias[2],
+            ]);
+            let refusal = if !tare.checked {
+                None
+            } else if external > self.config.tare_max_force_n {
+                Some(TareRefusal::Force)
+            } else if moving {
+                Some(TareRefusal::Motion)
+            } else {
+                None
+            };
+            if let Some(reason) = refusal {
                 self.tare = None;
-                self.tared = true;
-                self.tares += 1;
+                self.tares_refused += 1;
+                self.window_faults |= match reason {
+                    TareRefusal::Force => fault::TARE_REFUSED_FORCE,
+                    TareRefusal::Motion => fault::TARE_REFUSED_MOTION,
+                };
+                self.last_tare = Some(TareEvent::Refused {
+                    reason,
+                    force_n: external,
+                    speed_m_s: self.speed,
+                    bias: self.bias,
+                });
+            } else {
+                // The start-up tare leaves out samples taken while the tool moves.
+                if !moving {
+                    for (sum, c) in tare.sum.iter_mut().zip(compensated) {
+                        *sum += c;
+                    }
+                    tare.count += 1;
+                }
+                if tare.count >= tare.target {
+                    let n = f64::from(tare.count);
+                    self.previous_bias = self.bias;
+                    for i in 0..6 {
+                        self.bias[i] = tare.sum[i] / n;
+                    }
+                    self.tare = None;
+                    self.tared = true;
+                    self.tares += 1;
+                    self.last_tare = Some(TareEvent::Accepted {
+                        old_bias: self.previous_bias,
+                        new_bias: self.bias,
+                    });
+                }
             }
         }
         if !self.tared {
@@ -324,6 +424,8 @@ impl Sensing {
             rejected: self.rejected,
             rejected_by_kind: self.rejected_by_kind,
             tares: self.tares,
+            tares_refused: self.tares_refused,
+            previous_bias: self.previous_bias,
             faults,
         }
     }

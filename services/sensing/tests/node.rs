@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use comanip_bus::{Bus, ConnectArgs, Shutdown};
-use comanip_protocol::msgs::{RobotState, SensingStatus, TareRequest};
+use comanip_protocol::msgs::{RobotState, SensingFault, SensingStatus, TareRequest};
 use comanip_protocol::ros::{Header, Time, Wrench, WrenchStamped};
 use comanip_protocol::streams;
 
@@ -75,12 +75,12 @@ fn node_forwards_with_raw_stamps_reports_stale_and_tares_on_request() {
     for w in &outputs {
         assert!(w.wrench.force.z.abs() < 1e-9, "{:?}", w.wrench);
     }
-    let tared = wait_status(&statuses, |s| !s.faults.iter().any(|f| f == "not_tared"));
+    let tared = wait_status(&statuses, |s| !s.has_fault(SensingFault::NotTared));
     assert!((tared.bias.force.z - 1.0).abs() < 1e-9, "{:?}", tared.bias);
 
     // Silent sensor: stale after 10 ms of wall clock.
     std::thread::sleep(Duration::from_millis(50));
-    wait_status(&statuses, |s| s.faults.iter().any(|f| f == "stale"));
+    wait_status(&statuses, |s| s.has_fault(SensingFault::Stale));
 
     // A tare request: the next 50 samples at a new offset become the bias.
     tare.put(&TareRequest {
@@ -104,10 +104,12 @@ fn node_forwards_with_raw_stamps_reports_stale_and_tares_on_request() {
             break s.message;
         }
     };
+    assert!(!retared.has_fault(SensingFault::Stale), "{:?}", retared.faults);
+    // The status reports the old and the new bias.
+    assert_eq!(retared.tares, 2);
     assert!(
-        !retared.faults.iter().any(|f| f == "stale"),
-        "{:?}",
-        retared.faults
+        (retared.previous_bias.force.x - tared.bias.force.x).abs() < 1e-9,
+        "{retared:?}"
     );
 
     // A NaN sample: dropped by the bus, counted and reported by sensing.
@@ -118,7 +120,7 @@ fn node_forwards_with_raw_stamps_reports_stale_and_tares_on_request() {
         .expect("sentinel");
     bytes[at..at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
     raw_pub.put(&bytes).expect("put");
-    let rejected = wait_status(&statuses, |s| s.faults.iter().any(|f| f == "decode_rejected"));
+    let rejected = wait_status(&statuses, |s| s.has_fault(SensingFault::DecodeRejected));
     assert_eq!(rejected.rejected, 1);
 
     shutdown.trigger();

@@ -1,6 +1,8 @@
 //! The sensing pipeline alone, and against the simulator's ground truth.
 
-use comanip_sensing::{Butterworth2, Config, Implausible, Outcome, RawSample, Sensing, fault};
+use comanip_sensing::{
+    Butterworth2, Config, Implausible, Outcome, RawSample, Sensing, TareEvent, TareRefusal, fault,
+};
 use comanip_sim::{Scenario, Sim};
 
 fn sample(k: u64, w: [f64; 6]) -> RawSample {
@@ -159,20 +161,80 @@ fn tare_on_request_replaces_the_bias() {
         s.process(&sample(k, add(w, [1.0; 6])));
     }
     assert_eq!(s.snapshot().bias, [1.0; 6]);
+    // A requested tare while the tool moves is refused (the start-up tare only leaves moving samples out).
     s.request_tare(20);
     assert!(s.taring());
-    for k in 10..30 {
-        // Moving samples are left out of the tare.
-        s.set_pose(q, if k < 15 { 0.5 } else { 0.0 });
-        s.process(&sample(k, add(w, [3.0; 6])));
-    }
-    assert!(s.taring(), "15 samples at rest so far");
-    for k in 30..35 {
+    s.set_pose(q, 0.5);
+    s.process(&sample(10, add(w, [3.0; 6])));
+    assert!(!s.taring());
+    assert!(matches!(
+        s.last_tare(),
+        Some(TareEvent::Refused {
+            reason: TareRefusal::Motion,
+            ..
+        })
+    ));
+    assert_ne!(s.take_window_faults().faults & fault::TARE_REFUSED_MOTION, 0);
+    assert_eq!(s.snapshot().bias, [1.0; 6]);
+    // At rest (a new bias 3.5 N from the old: below tare_max_force_n) it is taken.
+    s.set_pose(q, 0.0);
+    s.request_tare(20);
+    for k in 11..31 {
         s.process(&sample(k, add(w, [3.0; 6])));
     }
     assert!(!s.taring());
-    assert_eq!(s.snapshot().bias, [3.0; 6]);
-    assert_eq!(s.snapshot().tares, 2);
+    let snap = s.snapshot();
+    assert_eq!(snap.bias, [3.0; 6]);
+    assert_eq!(snap.previous_bias, [1.0; 6]);
+    assert_eq!((snap.tares, snap.tares_refused), (2, 1));
+    assert_eq!(
+        s.last_tare(),
+        Some(TareEvent::Accepted {
+            old_bias: [1.0; 6],
+            new_bias: [3.0; 6]
+        })
+    );
+}
+
+/// A tare requested while a person pushes with 30 N would take the push as bias (a phantom force once they let
+/// go): it is refused and the bias kept.
+#[test]
+fn a_tare_under_a_push_is_refused_and_the_bias_kept() {
+    let config = Config {
+        tare_samples: 10,
+        ..Config::default()
+    };
+    let mut s = Sensing::new(&config);
+    let q = [0.0, 0.0, 0.0, 1.0];
+    s.set_pose(q, 0.0);
+    let w = s.payload_wrench(q);
+    let bias = [1.5, -0.8, 2.0, 0.05, -0.03, 0.01];
+    for k in 0..10 {
+        s.process(&sample(k, add(w, bias)));
+    }
+    let pushed = add(add(w, bias), [0.0, 30.0, 0.0, 0.0, 0.0, 0.0]);
+    s.request_tare(100);
+    s.process(&sample(10, pushed));
+    assert!(!s.taring(), "refused on the first sample");
+    let Some(TareEvent::Refused { reason, force_n, .. }) = s.last_tare() else {
+        panic!("{:?}", s.last_tare());
+    };
+    assert_eq!(reason, TareRefusal::Force);
+    assert!((force_n - 30.0).abs() < 1e-9, "{force_n}");
+    let snap = s.take_window_faults();
+    assert_ne!(snap.faults & fault::TARE_REFUSED_FORCE, 0);
+    assert_eq!(snap.tares_refused, 1);
+    for (got, want) in snap.bias.iter().zip(bias) {
+        assert!((got - want).abs() < 1e-12);
+    }
+    // The push still reads as 30 N (once through the low-pass): no phantom bias.
+    let mut out = [0.0; 6];
+    for k in 11..100 {
+        if let Outcome::Wrench(w) = s.process(&sample(k, pushed)) {
+            out = w;
+        }
+    }
+    assert!((out[1] - 30.0).abs() < 1e-6, "{out:?}");
 }
 
 /// Against the simulator: with the robot held, taring before the person's onset, the output must match the
