@@ -80,6 +80,16 @@ pub struct Config {
     /// A belief stamped more than this before the state is replaced by the uniform belief, s. Default 1, in
     /// (0, 60].
     pub max_belief_age_s: f64,
+    /// A robot state stamped more than this before the newest one is a robot clock reset (a controller
+    /// reboot, a restarted sim): the warm start, the latency estimate and the last plan are dropped and planning
+    /// carries on with the new clock, s. Default 0.02; in (0, 10].
+    pub clock_reset_s: f64,
+    /// A robot state stamped further after the newest one than this plus the wall time between them is set
+    /// aside (a clock fault) unless `clock_confirm_states` in a row follow on its clock, s. Default 0.5; in
+    /// (0, 60].
+    pub max_clock_jump_s: f64,
+    /// States in a row on a jumped-ahead clock that make it the new robot clock. Default 3; in 1..=1000.
+    pub clock_confirm_states: u32,
     /// The MPC library's settings (`comanip_mpc::PlannerSettings`; keys and defaults in `mpc/README.md`).
     pub mpc: PlannerSettings,
 }
@@ -103,6 +113,9 @@ impl Default for Config {
             max_wrench_age_s: 0.05,
             max_driver_status_age_s: 0.2,
             max_belief_age_s: 1.0,
+            clock_reset_s: 0.02,
+            max_clock_jump_s: 0.5,
+            clock_confirm_states: 3,
             mpc: PlannerSettings::default(),
         }
     }
@@ -238,7 +251,40 @@ impl Config {
         check("max_driver_status_age_s", v, v > 0.0 && v <= 10.0, "in (0, 10] s")?;
         let v = self.max_belief_age_s;
         check("max_belief_age_s", v, v > 0.0 && v <= 60.0, "in (0, 60] s")?;
+        let v = self.clock_reset_s;
+        check("clock_reset_s", v, v > 0.0 && v <= 10.0, "in (0, 10] s")?;
+        let v = self.max_clock_jump_s;
+        check("max_clock_jump_s", v, v > 0.0 && v <= 60.0, "in (0, 60] s")?;
+        let n = self.clock_confirm_states;
+        check(
+            "clock_confirm_states",
+            f64::from(n),
+            (1..=1000).contains(&n),
+            "in 1..=1000",
+        )?;
         Ok(())
+    }
+
+    /// Everything a plan of this configuration may ask of the driver, for
+    /// [`comanip_driver::check_envelope`]: the planner's bounds must lie within the driver's envelope.
+    pub fn envelope(&self) -> comanip_driver::PlannerEnvelope {
+        let b = &self.mpc.bounds;
+        comanip_driver::PlannerEnvelope {
+            mass_kg: [b.mass_min, b.mass_max],
+            damping_ns_per_m: [b.damping_min, b.damping_max],
+            rotational_mass_kg_m2: self.rotational_mass,
+            rotational_damping_nms_per_rad: self.rotational_damping,
+            max_force_reference_n: b.force_reference.iter().copied().fold(0.0, f64::max),
+            valid_for_s: self.valid_for(),
+            steps: self.mpc.horizon,
+            max_lookahead_s: self.max_lookahead_s,
+        }
+    }
+
+    /// Checks this configuration against a driver's: every plan it can make must lie within the driver's
+    /// envelope (neither refused nor clipped). `comanip run planner driver` and the demo call it.
+    pub fn check_driver(&self, driver: &comanip_driver::Config) -> Result<(), comanip_driver::EnvelopeError> {
+        comanip_driver::check_envelope(driver, &self.envelope())
     }
 }
 
@@ -273,6 +319,24 @@ mod tests {
         assert!(e.to_string().contains("valid_for_s"), "{e}");
         let e = Config::from_toml_str("[mpc.solver]\nhessian = \"exact\"").unwrap_err();
         assert!(e.to_string().contains("mpc.solver.hessian"), "{e}");
+    }
+
+    #[test]
+    fn the_default_planner_lies_within_the_default_driver() {
+        let planner = Config::default();
+        let mut driver = comanip_driver::Config::default();
+        assert_eq!(planner.check_driver(&driver), Ok(()));
+        driver.bounds.mass_kg = [8.0, 50.0];
+        let e = planner.check_driver(&driver).unwrap_err();
+        assert_eq!(e.driver_key, "bounds.mass_kg");
+        let planner = Config {
+            valid_for_s: Some(3.0),
+            ..Config::default()
+        };
+        let e = planner
+            .check_driver(&comanip_driver::Config::default())
+            .unwrap_err();
+        assert_eq!(e.driver_key, "plan.max_valid_for_s");
     }
 
     #[test]

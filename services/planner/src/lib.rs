@@ -15,18 +15,23 @@
 //! and the measured force ([`predict_state`]). The MPC plans from that predicted state, and the plan's stamp is
 //! the time the prediction is for: the time step 0 applies. A planner on another machine with a few
 //! milliseconds of delay therefore still plans for "now". The library warm-starts each solve from the previous
-//! plan shifted by one step. Solves are counted by status ([`PlannerCounters`]).
+//! plan shifted by one step. Solves are counted by status ([`PlannerCounters`]). A robot clock that jumps back
+//! (a controller reboot, a restarted sim) is a reset ([`ClockGuard`]): the warm start, the latency estimate and
+//! the last plan are dropped and planning carries on with the new clock; a state stamped far in the future is
+//! set aside (counted) until the next states confirm its clock.
 //!
 //! The MPC plans the three translational axes; the rotational mass and damping of each step are configured
 //! constants and the rotational force reference is zero. [`run`] is the bus wrapper, [`Config`] its settings
 //! (`services/planner/planner.toml` holds the defaults).
 #![deny(missing_docs)]
 
+mod clock;
 mod config;
 mod node;
 mod plan_msg;
 mod predict;
 
+pub use clock::{ClockGuard, StampVerdict};
 pub use config::{Config, ConfigError};
 pub use node::{Error, PlannerCounters, run, run_counted};
 pub use plan_msg::{PlanContext, PlanMessage, solver_status};

@@ -11,6 +11,7 @@ use comanip_protocol::msgs::{Belief, DriverMode};
 use comanip_protocol::ros::Time;
 use comanip_protocol::streams;
 
+use crate::clock::{ClockGuard, StampVerdict};
 use crate::config::{Config, ConfigError};
 use crate::plan_msg::{PlanContext, PlanMessage};
 use crate::predict::{LatencyEstimator, RobotClock, predict_state};
@@ -70,6 +71,10 @@ pub struct PlannerCounters {
     pub lookahead_sum_s: f64,
     /// Sum of the solve wall times, s.
     pub solve_time_sum_s: f64,
+    /// Robot clock resets (each dropped the warm start, the latency estimate and the last plan).
+    pub clock_resets: u64,
+    /// States set aside as stamped too far in the future.
+    pub clock_faults: u64,
 }
 
 /// Newest robot state: stamp (ns), position (m), linear velocity (m/s), wall-clock receive time (ns).
@@ -106,14 +111,13 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
     let _subs = (
         {
             let s = state.clone();
+            // The latest state as received: the loop judges its stamp (a clock that jumped back must not be
+            // ignored as older, nor one far-future stamp hide every state after it).
             bus.subscribe(&streams::ROBOT_STATE, move |r| {
                 let m = &r.message;
                 let t = m.header.stamp.as_nanos();
-                let mut g = slot(&s);
-                if g.is_none_or(|(t0, _, _, _)| t >= t0) {
-                    let (p, v) = (m.pose.position.to_array(), m.twist.linear.to_array());
-                    *g = Some((t, p, v, r.received_ns));
-                }
+                let (p, v) = (m.pose.position.to_array(), m.twist.linear.to_array());
+                *slot(&s) = Some((t, p, v, r.received_ns));
             })?
         },
         {
@@ -158,7 +162,13 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
     let mut clock = RobotClock::new();
     let mut counters = PlannerCounters::default();
     let mut belief_now = vec![1.0 / modes as f64; modes];
-    let mut last_state_stamp: Option<u64> = None;
+    let mut clock_guard = ClockGuard::new(
+        config.clock_reset_s,
+        config.max_clock_jump_s,
+        config.clock_confirm_states,
+    );
+    // The receive time of the last state judged, to tell a new state from the same one read again.
+    let mut last_received: Option<u64> = None;
     // The last published plan's stamp (ns), to read the impedance it asks for when no driver reports one.
     let mut last_plan_stamp: Option<u64> = None;
     let mut plan_id = 0u64;
@@ -176,12 +186,33 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
             shutdown.wait_timeout(Duration::from_millis(1));
             continue;
         };
-        if last_state_stamp.is_some_and(|t| stamp <= t) {
+        if last_received == Some(received) {
             // Nothing new to plan from.
             shutdown.wait_timeout(Duration::from_micros(200));
             continue;
         }
-        last_state_stamp = Some(stamp);
+        last_received = Some(received);
+        match clock_guard.observe(stamp, received) {
+            StampVerdict::Newer => {}
+            StampVerdict::Repeat => continue,
+            StampVerdict::Future => {
+                counters.clock_faults += 1;
+                continue;
+            }
+            StampVerdict::Reset => {
+                // The robot clock restarted: the warm start, the latency measured on the old clock and the
+                // last plan's stamp mean nothing on the new one.
+                counters.clock_resets += 1;
+                planner.reset();
+                latency = LatencyEstimator::new(
+                    config.initial_latency_s,
+                    config.latency_window,
+                    config.max_lookahead_s,
+                );
+                clock = RobotClock::new();
+                last_plan_stamp = None;
+            }
+        }
         last_start = Some(Instant::now());
         clock.observe(stamp, received);
 
@@ -191,7 +222,11 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
         let mut damping = [config.initial_damping; 3];
         let mut force_reference = [0.0; 3];
         let reported = *slot(&impedance);
-        let fresh = |t: u64, max_s: f64| stamp.saturating_sub(t) <= ns(max_s);
+        // Fresh: stamped at most `max_s` before the state, and not far after it (a report on a clock from
+        // before a reset).
+        let fresh = |t: u64, max_s: f64| {
+            t <= stamp.saturating_add(ns(config.max_lookahead_s)) && stamp.saturating_sub(t) <= ns(max_s)
+        };
         match (reported, last_plan_stamp) {
             (Some((t, m, d, fr)), _)
                 if fresh(t, config.max_driver_status_age_s)
@@ -279,7 +314,11 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
             },
         );
         // The latency of this plan in robot time: how far the robot clock moved while we planned.
-        if let Some((newest, _, _, received)) = *slot(&state) {
+        // (Not from a state on another clock: one stamped far ahead, or after a reset.)
+        if let Some((newest, _, _, received)) = *slot(&state)
+            && newest >= stamp
+            && newest - stamp <= ns(config.max_clock_jump_s)
+        {
             clock.observe(newest, received);
             let now = clock.now(newest, received, wall_clock_ns(), ns(config.max_lookahead_s));
             latency.observe(now.saturating_sub(stamp) as f64 * 1e-9);

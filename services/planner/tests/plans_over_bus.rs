@@ -278,3 +278,74 @@ fn a_model_file_the_mpc_cannot_use_is_an_error() {
     let e = run_counted(&bus, &config, &Shutdown::new()).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/models.json"), "{e}");
 }
+
+/// A robot clock that jumps back (a controller reboot, `docker-compose restart sim`) does not stop the planner:
+/// it resets (warm start, latency estimate) and plans on the new clock; one state stamped far in the future is
+/// set aside and counted, and planning carries on.
+#[test]
+fn a_clock_reset_and_a_far_future_state_do_not_stop_the_planner() {
+    let bus = Bus::open(&ConnectArgs::in_process()).unwrap();
+    let config = Config {
+        model: model_file(),
+        period_s: 0.005,
+        ..Config::default()
+    };
+    let shutdown = Shutdown::new();
+    let node = {
+        let (bus, config, shutdown) = (bus.clone(), config.clone(), shutdown.clone());
+        thread::spawn(move || run_counted(&bus, &config, &shutdown).unwrap())
+    };
+    let plans = bus.channel(&streams::PLANNER_PLAN, 4096).unwrap();
+    let mut states = bus.publisher(&streams::ROBOT_STATE).unwrap();
+    let state = |t_ns: u64| RobotState {
+        header: Header::new(Time::from_nanos(t_ns), "base"),
+        pose: Pose {
+            position: Point {
+                x: X0,
+                y: 0.0,
+                z: 0.4,
+            },
+            ..Pose::default()
+        },
+        twist: Twist::default(),
+        sequence: 0,
+    };
+    // Publishes a state per ms of wall time from `from_ns` on the robot clock, for `ms` ms; returns the plans
+    // received meanwhile.
+    let mut run = |from_ns: u64, ms: u64, far_future_at: Option<u64>| {
+        let mut got = Vec::new();
+        for k in 0..ms {
+            let t = if far_future_at == Some(k) {
+                from_ns + 1_000_000 * 1_000_000_000
+            } else {
+                from_ns + k * 1_000_000
+            };
+            states.put(&state(t)).unwrap();
+            // The far-future state stays the newest for 20 ms, so the planner surely reads it.
+            let pause = if far_future_at == Some(k) { 20 } else { 1 };
+            thread::sleep(Duration::from_millis(pause));
+            while let Some(p) = plans.try_recv() {
+                got.push(p.message.header.stamp.as_nanos());
+            }
+        }
+        got
+    };
+    let before = run(100_000_000_000, 600, Some(300));
+    let after = run(1_000_000, 600, None);
+    shutdown.trigger();
+    let counters = node.join().unwrap();
+    eprintln!("{counters:?}");
+    assert!(before.len() >= 10, "{} plans before the reset", before.len());
+    // On the new clock: plans stamped near its start (within the lookahead), and many of them.
+    let on_new: Vec<_> = after.iter().filter(|&&t| t < 2_000_000_000).collect();
+    assert!(
+        on_new.len() >= 10,
+        "{} plans on the new clock of {}",
+        on_new.len(),
+        after.len()
+    );
+    assert_eq!(counters.clock_resets, 1, "{counters:?}");
+    assert!(counters.clock_faults >= 1, "{counters:?}");
+    // No plan was made from the far-future state.
+    assert!(before.iter().all(|&t| t < 200_000_000_000), "{before:?}");
+}
