@@ -33,6 +33,7 @@ use std::time::{Duration, Instant};
 
 use comanip_bus::bench::quantile;
 use comanip_bus::{Bus, BusError, ConnectArgs, Mode, Shutdown, Subscription};
+use comanip_protocol::msgs::DriverFault;
 use comanip_protocol::streams;
 use serde::Serialize;
 use thiserror::Error;
@@ -722,7 +723,7 @@ fn run_in(options: &CellBenchOptions, dir: &Path) -> Result<CellBenchReport, Cel
         })?);
         let s = statuses.clone();
         subs.push(bus.subscribe(&streams::DRIVER_STATUS, move |r| {
-            let late = r.message.faults.iter().any(|f| f == "wrench_late");
+            let late = r.message.has_fault(DriverFault::WrenchLate);
             s.lock()
                 .unwrap_or_else(PoisonError::into_inner)
                 .push((Instant::now(), late));

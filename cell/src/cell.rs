@@ -50,6 +50,9 @@ pub enum CellError {
     /// A service thread panicked.
     #[error("{0} panicked")]
     Panicked(&'static str),
+    /// The planner's bounds lie outside the driver's envelope.
+    #[error(transparent)]
+    Envelope(#[from] comanip_driver::EnvelopeError),
 }
 
 /// One line of live status, once per wall second.
@@ -100,6 +103,10 @@ pub fn run_cell(
     shutdown: &Shutdown,
     on_status: &mut dyn FnMut(&LiveStatus),
 ) -> Result<CellReport, CellError> {
+    // Every plan the planner can make must be one the driver accepts unclipped.
+    if let Some(planner) = &options.planner {
+        planner.check_driver(&options.driver)?;
+    }
     let start = Instant::now();
     let monitor = Monitor::start(bus)?;
     let services = Shutdown::new();

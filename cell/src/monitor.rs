@@ -73,8 +73,8 @@ pub struct Summary {
     pub solve_time_p50_ms: f64,
     /// Driver mode now.
     pub driver_mode: String,
-    /// Driver status reports per mode: idle, mpc, fallback, hold, stopped.
-    pub driver_mode_reports: [u64; 5],
+    /// Driver status reports per mode: idle, mpc, fallback, hold, stopped, compliant.
+    pub driver_mode_reports: [u64; 6],
     /// Every driver fault seen.
     pub faults: Vec<String>,
     /// Plans the driver rejected.
@@ -257,6 +257,7 @@ impl Monitor {
                 DriverMode::Fallback => ("fallback", 2),
                 DriverMode::Hold => ("hold", 3),
                 DriverMode::Stopped => ("stopped", 4),
+                DriverMode::Compliant => ("compliant", 5),
             };
             g.s.driver_mode = name.into();
             g.s.driver_mode_reports[i] += 1;
@@ -375,7 +376,7 @@ impl std::fmt::Display for Summary {
         let t = &self.loop_timing;
         writeln!(
             f,
-            "driver                {} ticks, mode {}, reports idle/mpc/fallback/hold/stopped {:?}, \
+            "driver                {} ticks, mode {}, reports idle/mpc/fallback/hold/stopped/compliant {:?}, \
              {} plans rejected, {} limit hits, {} ticks without the wrench of their instant",
             self.driver_ticks,
             self.driver_mode,
