@@ -16,7 +16,8 @@ pub struct ForcePrediction {
     pub output_dim: usize,
     /// Posterior mean of each force dimension, in N (or N m), eq. 2.
     pub mean: [f64; MAX_DIM],
-    /// Posterior variance of each force dimension, in N^2, eq. 2 (includes no observation noise).
+    /// Posterior variance of each force dimension, in N^2, eq. 2: the latent variance (no observation noise),
+    /// or the predictive variance of a measurement for a GP built with `with_predictive_variance(true)`.
     pub variance: [f64; MAX_DIM],
     /// `mean_grad[i][j]` = d mean_i / d x_j.
     pub mean_grad: [[f64; MAX_DIM]; MAX_DIM],

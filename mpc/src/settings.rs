@@ -350,6 +350,11 @@ pub struct PlannerSettings {
     /// A trajectory that touches a stiff surface straddles the kink, where the exact hinge's slope jumps by
     /// the contact stiffness and the SQP's steps cycle without converging (see the README).
     pub hinge_smoothing: f64,
+    /// The force variance `Sigma_f` the planner propagates (eq. 8) and costs (eq. 14), and the chance
+    /// constraint (eq. 18) bounds: the latent variance of eq. 2, `sf2 - k K^-1 k` (false, the default), or the
+    /// predictive variance of a measurement, `sn2 + sf2 - k K^-1 k` (true), as the authors' planner uses it
+    /// ([`comanip_models::ModelSet::with_predictive_variance`]; GP models only).
+    pub predictive_variance: bool,
 }
 
 impl Default for PlannerSettings {
@@ -366,6 +371,7 @@ impl Default for PlannerSettings {
             well_damped: WellDamped::default(),
             solver: SolverSettings::default(),
             hinge_smoothing: 0.0,
+            predictive_variance: false,
         }
     }
 }

@@ -266,7 +266,7 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
 /// two squares sum to the signal's mean square (the DC part is in the lower band).
 pub fn band_rms(signal: &[f64], dt: f64, split_hz: f64) -> (f64, f64) {
     let n = signal.len();
-    if n < 2 || !(dt > 0.0) {
+    if n < 2 || dt.is_nan() || dt <= 0.0 {
         return (0.0, 0.0);
     }
     let len = n.next_power_of_two();

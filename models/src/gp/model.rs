@@ -233,18 +233,47 @@ impl ModelSet {
             for gp in &mode.dims {
                 match gp.mean_function() {
                     MeanFunction::Zero => dims.push(gp.clone()),
-                    m @ MeanFunction::Hinge { .. } => dims.push(ScalarGp::new(
-                        gp.input_dim(),
-                        gp.inputs().to_vec(),
-                        gp.targets().to_vec(),
-                        gp.hyperparameters().clone(),
-                        m.with_smoothing(width),
-                    )?),
+                    m @ MeanFunction::Hinge { .. } => dims.push(
+                        ScalarGp::new(
+                            gp.input_dim(),
+                            gp.inputs().to_vec(),
+                            gp.targets().to_vec(),
+                            gp.hyperparameters().clone(),
+                            m.with_smoothing(width),
+                        )?
+                        .with_predictive_variance(gp.predictive_variance()),
+                    ),
                 }
             }
             modes.push(GpForceModel::new(&mode.name, dims)?);
         }
         Self::new(&self.frame, &self.pose_units, &self.force_units, modes)
+    }
+
+    /// The same models predicting the variance of a new measurement, `sigma_n^2 + sigma_f^2 - k_*^T K_y^-1
+    /// k_*` (each GP's fitted noise variance added), when `on`, or the latent variance of eq. 2 when not
+    /// (see [`ScalarGp::with_predictive_variance`]). The planner's `predictive_variance` setting uses it; the
+    /// flag is not part of the model file.
+    pub fn with_predictive_variance(&self, on: bool) -> Self {
+        let modes = self
+            .modes
+            .iter()
+            .map(|m| GpForceModel {
+                name: m.name.clone(),
+                input_dim: m.input_dim,
+                dims: m
+                    .dims
+                    .iter()
+                    .map(|gp| gp.clone().with_predictive_variance(on))
+                    .collect(),
+            })
+            .collect();
+        Self {
+            frame: self.frame.clone(),
+            pose_units: self.pose_units.clone(),
+            force_units: self.force_units.clone(),
+            modes,
+        }
     }
 
     /// The model file as JSON text (format version [`MODEL_FILE_VERSION`]).

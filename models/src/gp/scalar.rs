@@ -40,6 +40,8 @@ pub struct ScalarGp {
     inv_l2: [f64; MAX_DIM],
     alpha: Vec<f64>,
     k_inv: Vec<f64>,
+    /// Predict the variance of a new measurement (`sigma_n^2` added) rather than of the latent force.
+    predictive: bool,
 }
 
 /// Squared-exponential ARD kernel, eq. 1 (with a separate signal variance).
@@ -142,7 +144,22 @@ impl ScalarGp {
             inv_l2,
             alpha,
             k_inv,
+            predictive: false,
         })
+    }
+
+    /// The same GP predicting the variance of a new measurement, `sigma_n^2 + sigma_f^2 - k_*^T K_y^-1 k_*`
+    /// (the predictive variance the authors' planner uses), when `on`; the latent variance of eq. 2 (no
+    /// observation noise, the default) when not. The variance gradient is the same either way.
+    pub fn with_predictive_variance(mut self, on: bool) -> Self {
+        self.predictive = on;
+        self
+    }
+
+    /// Whether predictions include the observation noise variance (see
+    /// [`ScalarGp::with_predictive_variance`]).
+    pub fn predictive_variance(&self) -> bool {
+        self.predictive
     }
 
     /// Number of pose dimensions.
@@ -178,7 +195,8 @@ impl ScalarGp {
         &self.alpha
     }
 
-    /// Predicts mean, latent variance (no observation noise) and their derivatives at `x` into row `row` of
+    /// Predicts mean, variance (latent, or predictive with [`ScalarGp::with_predictive_variance`]) and their
+    /// derivatives at `x` into row `row` of
     /// `out` (eq. 2, differentiated analytically). Allocation-free. An `x` shorter than `input_dim` gives a
     /// NaN mean and variance; a `row` >= [`MAX_DIM`] is ignored.
     #[inline]
@@ -320,7 +338,13 @@ impl ScalarGp {
 
         let (m0, mk, dm, d2m) = self.mean.eval2(x);
         out.mean[row] = sum_ak + m0;
-        out.variance[row] = (sf2 - quad).max(0.0);
+        // Eq. 2's latent variance, plus sigma_n^2 for the predictive variance of a measurement.
+        let noise = if self.predictive {
+            self.hyper.noise_variance
+        } else {
+            0.0
+        };
+        out.variance[row] = (sf2 - quad).max(0.0) + noise;
         for k in 0..D {
             out.mean_grad[row][k] = g[k];
             out.variance_grad[row][k] = vg[k];
