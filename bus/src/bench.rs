@@ -42,7 +42,7 @@ use comanip_protocol::ros::{Header, Point, Time, Vector3, WrenchStamped};
 use comanip_protocol::{Priority, Qos, decode, encode, encode_into};
 use serde::Serialize;
 
-use crate::publisher::declare_publisher;
+use crate::publisher::{declare_publisher, source_gid};
 use crate::{Bus, BusError, RawPublisher, Subscription};
 
 /// How long the pinging thread polls the pong channel before blocking ([`Wait::BusyPoll`]).
@@ -400,7 +400,11 @@ fn bench_key(bus: &Bus, what: &str) -> String {
 /// Answers every ping with a pong carrying the same payload, until the returned subscription is dropped.
 pub fn serve_pong(bus: &Bus) -> Result<Subscription, BusError> {
     let key = bench_key(bus, "pong");
-    let pong = RawPublisher::new(declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?, key);
+    let pong = RawPublisher::new(
+        declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?,
+        key,
+        source_gid(bus.session()),
+    );
     bus.subscribe_raw(&bench_key(bus, "ping"), move |sample| {
         let _ = pong.put(&sample.payload);
     })
@@ -446,7 +450,11 @@ impl Pinger {
     /// Declares the ping publisher and the pong subscriber on `bus`.
     pub fn new(bus: &Bus) -> Result<Self, BusError> {
         let key = bench_key(bus, "ping");
-        let ping = RawPublisher::new(declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?, key);
+        let ping = RawPublisher::new(
+            declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?,
+            key,
+            source_gid(bus.session()),
+        );
         let (tx, pongs) = flume::bounded(1024);
         let subscription = bus.subscribe_raw(&bench_key(bus, "pong"), move |sample| {
             let arrived = Instant::now();

@@ -34,7 +34,7 @@ mod subscriber;
 pub use config::{ConnectArgs, DEFAULT_ROUTER_ENDPOINT, Mode, TX_QUEUE};
 pub use error::BusError;
 pub use liveliness::{AliveToken, ServiceEvent, ServiceWatcher};
-pub use publisher::{Publisher, RawPublisher};
+pub use publisher::{ATTACHMENT_LEN, Publisher, RawPublisher, SourceInfo};
 pub use session::Bus;
 pub use shutdown::Shutdown;
 pub use subscriber::{Latest, RawSample, Received, Receiver, StatsSnapshot, SubscriberStats, Subscription};

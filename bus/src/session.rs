@@ -5,7 +5,7 @@ use std::sync::Arc;
 use comanip_protocol::{Message, Stream, StreamInfo, streams};
 use zenoh::{Session, Wait};
 
-use crate::publisher::{Publisher, RawPublisher, declare_publisher};
+use crate::publisher::{Publisher, RawPublisher, declare_publisher, source_gid};
 use crate::subscriber::{self, Latest, RawSample, Received, Receiver, SubscriberStats, Subscription};
 use crate::{BusError, ConnectArgs, Mode};
 
@@ -75,14 +75,14 @@ impl Bus {
     pub fn publisher<M: Message>(&self, stream: &Stream<M>) -> Result<Publisher<M>, BusError> {
         let key = self.key(stream);
         let inner = declare_publisher(&self.session, key.clone(), &stream.qos)?;
-        Ok(Publisher::new(inner, key))
+        Ok(Publisher::new(inner, key, source_gid(&self.session)))
     }
 
     /// A publisher of raw payloads on the stream `info` (replay), with its QoS.
     pub fn raw_publisher(&self, info: &StreamInfo) -> Result<RawPublisher, BusError> {
         let key = info.key(&self.cell)?;
         let inner = declare_publisher(&self.session, key.clone(), &info.qos)?;
-        Ok(RawPublisher::new(inner, key))
+        Ok(RawPublisher::new(inner, key, source_gid(&self.session)))
     }
 
     /// Calls `callback` with every valid message of `stream`, on zenoh's thread: keep it short. Invalid samples

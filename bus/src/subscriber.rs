@@ -7,6 +7,7 @@ use comanip_protocol::{DecodeError, Message, decode};
 use serde::Serialize;
 use zenoh::{Session, Wait};
 
+use crate::publisher::SourceInfo;
 use crate::{BusError, wall_clock_ns};
 
 /// A decoded, validated message and when it arrived.
@@ -27,6 +28,8 @@ pub struct RawSample {
     pub payload: Vec<u8>,
     /// Wall-clock receive time, ns since the Unix epoch.
     pub received_ns: u64,
+    /// The publisher and its sequence number, from the sample's rmw_zenoh attachment (`None` without one).
+    pub source: Option<SourceInfo>,
 }
 
 /// Counters of one subscription (or several sharing them). All relaxed atomics: cheap on zenoh's thread.
@@ -182,6 +185,9 @@ where
                 key: sample.key_expr().as_str().to_owned(),
                 payload: sample.payload().to_bytes().into_owned(),
                 received_ns: wall_clock_ns(),
+                source: sample
+                    .attachment()
+                    .and_then(|a| SourceInfo::from_attachment(&a.to_bytes())),
             });
         })
         .wait()

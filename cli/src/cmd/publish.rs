@@ -5,6 +5,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow, bail};
 use comanip_bus::{Bus, ConnectArgs};
 use comanip_protocol::streams;
+use zenoh::Wait;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -24,6 +25,10 @@ pub struct Args {
     /// Seconds to wait before the first message, for routes to come up.
     #[arg(long, default_value_t = 0.5)]
     wait: f64,
+    /// Publish only when the session is connected to a router after --wait; fail otherwise. The routers
+    /// connected are printed either way, so a test knows whether its puts could reach anyone.
+    #[arg(long)]
+    require_router: bool,
 }
 
 pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
@@ -36,7 +41,26 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
     let bus = Bus::open(connect).context("opening the bus")?;
     let _alive = bus.declare_alive(&args.name)?;
     let publisher = bus.raw_publisher(info)?;
+    let waited = Instant::now();
     std::thread::sleep(Duration::from_secs_f64(args.wait));
+    let routers: Vec<String> = bus
+        .session()
+        .info()
+        .routers_zid()
+        .wait()
+        .map(|z| z.to_string())
+        .collect();
+    eprintln!(
+        "comanip pub: connected to {} router(s) {routers:?} after {:.2} s",
+        routers.len(),
+        waited.elapsed().as_secs_f64()
+    );
+    if args.require_router && routers.is_empty() {
+        bail!(
+            "no router connected within --wait {} s (--require-router): nothing put",
+            args.wait
+        );
+    }
     if args.rate <= 0.0 {
         publisher.put(&payload)?;
         // Give zenoh a moment to flush before the session closes.

@@ -381,6 +381,7 @@ pub fn run(options: &BenchOptions, exe: &Path) -> Result<RecordBench, Error> {
         .map_err(comanip_bus::BusError::from)?;
     let payloads: Vec<Vec<u8>> = (0..LOAD_STREAMS.len()).map(|i| load_message(i, 1)).collect();
     let mut recording = Recording::create(&writer_path, &Config::default())?;
+    let writer_path = recording.path().to_owned();
     let n = 400_000u64;
     let t0 = Instant::now();
     for k in 0..n {

@@ -20,6 +20,9 @@ pub enum Compression {
 }
 
 /// Recorder settings (`services/recorder/recorder.toml` holds the defaults, every key documented).
+///
+/// With a split (`split_size_bytes`, `split_duration_s`) a recording is a series of files named after the
+/// first with `_0`, `_1`, ... before the extension, as rosbag2 names its bag's files.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
@@ -41,6 +44,12 @@ pub struct Config {
     /// zstd level (ignored for the others). Default 1 (fastest, the recorder runs beside 1 kHz loops), allowed
     /// [1, 19].
     pub zstd_level: u32,
+    /// Start a new file once this one holds this many bytes (rosbag2's `--max-bag-size`); the file is split
+    /// after the chunk that passes it. 0 (default): never by size; else [65536, 2^50].
+    pub split_size_bytes: u64,
+    /// Start a new file once this one spans this long, s (rosbag2's `--max-bag-duration`). 0 (default): never
+    /// by time; else [1, 604800].
+    pub split_duration_s: f64,
 }
 
 impl Default for Config {
@@ -53,6 +62,8 @@ impl Default for Config {
             chunk_size_bytes: 4 * 1024 * 1024,
             compression: Compression::Zstd,
             zstd_level: 1,
+            split_size_bytes: 0,
+            split_duration_s: 0.0,
         }
     }
 }
@@ -104,6 +115,20 @@ impl Config {
         if !(1..=19).contains(&self.zstd_level) {
             return bad("recorder.zstd_level", self.zstd_level, "must be in [1, 19]");
         }
+        if self.split_size_bytes != 0 && !(65_536..=1 << 50).contains(&self.split_size_bytes) {
+            return bad(
+                "recorder.split_size_bytes",
+                self.split_size_bytes,
+                "must be 0 (no split) or in [65536, 1125899906842624]",
+            );
+        }
+        if !(self.split_duration_s == 0.0 || (1.0..=604_800.0).contains(&self.split_duration_s)) {
+            return bad(
+                "recorder.split_duration_s",
+                self.split_duration_s,
+                "must be 0 (no split) or in [1, 604800]",
+            );
+        }
         if self.keys.contains(char::is_whitespace) {
             return bad(
                 "recorder.keys",
@@ -147,6 +172,24 @@ mod tests {
         let err = Config::from_toml_str("zstd_level = 40").unwrap_err().to_string();
         assert!(err.contains("recorder.zstd_level"), "{err}");
         assert!(Config::from_toml_str("no_such_key = 1").is_err());
+        let err = Config::from_toml_str("split_size_bytes = 100")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("recorder.split_size_bytes = 100: must be 0"),
+            "{err}"
+        );
+        let err = Config::from_toml_str("split_duration_s = 0.5")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("recorder.split_duration_s = 0.5: must be 0"),
+            "{err}"
+        );
+        assert!(Config::from_toml_str("split_duration_s = -1.0").is_err());
+        assert!(Config::from_toml_str("split_duration_s = nan").is_err());
+        let ok = Config::from_toml_str("split_size_bytes = 1048576\nsplit_duration_s = 60.0").unwrap();
+        assert_eq!((ok.split_size_bytes, ok.split_duration_s), (1 << 20, 60.0));
         assert!(Config::from_toml_str("flush_interval_s = nan").is_err());
     }
 

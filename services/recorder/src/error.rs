@@ -50,6 +50,20 @@ pub enum Error {
         /// Why zenoh refused it.
         reason: String,
     },
+    /// A write failed (a full disk, an I/O error) and stopped the recording; the report says what was written.
+    #[error(
+        "{path}: recording stopped by a write error: {reason} ({} messages written, {} dropped)",
+        .report.written,
+        .report.dropped
+    )]
+    Recording {
+        /// The file whose write failed.
+        path: PathBuf,
+        /// The error.
+        reason: String,
+        /// What the recording did up to the stop.
+        report: Box<crate::RecordReport>,
+    },
     /// The writer thread ended early or panicked.
     #[error("recorder writer thread failed: {0}")]
     Writer(String),

@@ -1,11 +1,15 @@
 //! comanip's recorder and the tools around its files: record the cell into MCAP, replay, info, recover, plot.
 //!
 //! - [`record`] / [`run`]: subscribes (raw) to `comanip/<cell>/**` (every stream of
-//!   [`comanip_protocol::streams::ALL`]; it publishes nothing) and writes an MCAP file in the `ros2` profile: one
+//!   [`comanip_protocol::streams::ALL`]), publishes `recorder/status` (1 Hz, and at once on a write error) and
+//!   the token `@alive/recorder`, and writes an MCAP file in the `ros2` profile: one
 //!   channel per stream named like its ROS topic `/comanip/<cell>/<stream>`, message encoding `cdr`, schema
 //!   `ros2msg` with every dependency, the payload as received, `log_time` the receive time and `publish_time`
-//!   the header stamp, zstd chunks closed at least every second, and the `rosbag2` metadata record. Zenoh's
-//!   callback only enqueues; a writer thread writes. Drops (full queue) are counted and reported, never silent.
+//!   the header stamp, zstd chunks closed (and fsynced) at least every second, and the `rosbag2` metadata
+//!   record; never over an existing file (a suffix), split by size or duration on request. Zenoh's
+//!   callback only enqueues (and counts gaps in each publisher's sequence number as lost); a writer thread
+//!   writes. Drops (full queue) are counted and reported, never silent; a write error (ENOSPC, EIO) makes the
+//!   recorder unhealthy at once and [`record`] an error.
 //!   Samples on keys that name no comanip stream are skipped and counted per key ([`RecordingSummary`]): a
 //!   `ros2`-profile channel needs a schema, and replay needs a stream to publish on.
 //! - [`Recording`]: the MCAP writer itself, no bus ([`Log`] reads files back, [`info`] tallies them,
@@ -40,10 +44,14 @@ mod stamp;
 
 pub use config::{Compression, Config};
 pub use error::Error;
-pub use log::{ChannelInfo, Log, LogInfo, ReadOutcome, RecoverReport, info, recover, recovered_path};
-pub use node::{RecordReport, default_file, record, run};
+pub use log::{
+    ChannelInfo, Log, LogInfo, RECOVER_RECORD_LIMIT, ReadOutcome, RecoverReport, info, peak_rss_bytes,
+    recover, recovered_path,
+};
+pub use node::{RecordReport, RecordedFile, default_file, record, run, split_path};
 pub use out::{
-    ChannelCount, MESSAGE_ENCODING, PROFILE, Recording, RecordingSummary, SCHEMA_ENCODING, Written,
+    ChannelCount, MESSAGE_ENCODING, PROFILE, Recording, RecordingSummary, SCHEMA_ENCODING, SyncFile, Written,
+    create_new_file,
 };
 pub use plot::{PlotReport, SPLIT_HZ, plot};
 pub use replay::{ReplayOptions, ReplayReport, replay};

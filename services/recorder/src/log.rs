@@ -1,5 +1,5 @@
 //! Reading MCAP files: [`Log`] (every readable message, in file order), [`info`] (the `comanip info` table) and
-//! [`recover`] (rewrite a file cut short, by a SIGKILL or a full disk, as a whole one).
+//! [`recover`] (rewrite a file cut short, by a SIGKILL or a full disk, as a whole one, streaming).
 
 use std::collections::HashMap;
 use std::fmt;
@@ -258,6 +258,8 @@ pub struct RecoverReport {
     pub read: ReadOutcome,
     /// What the output holds.
     pub written: RecordingSummary,
+    /// The process's peak resident set size when recover finished (`VmHWM`), bytes (0 where unknown).
+    pub peak_rss_bytes: u64,
 }
 
 impl fmt::Display for RecoverReport {
@@ -276,7 +278,11 @@ impl fmt::Display for RecoverReport {
                 "input ends in an incomplete record ({why}); everything before it was kept"
             )?;
         }
-        Ok(())
+        writeln!(
+            f,
+            "peak memory (RSS) {:.1} MiB",
+            self.peak_rss_bytes as f64 / 1048576.0
+        )
     }
 }
 
@@ -285,40 +291,144 @@ pub fn recovered_path(input: &Path) -> PathBuf {
     input.with_extension("recovered.mcap")
 }
 
+/// Largest record (or chunk, compressed or not) [`recover`] accepts, bytes: a length field beyond it is damage,
+/// not a record, and reading it would only exhaust memory.
+pub const RECOVER_RECORD_LIMIT: usize = 256 << 20;
+
 /// Reads every complete chunk and message of `input` and writes them, with their schemas, channels, sequence
-/// numbers and times, into a whole file at `output` (summary, indexes, rosbag2 metadata).
+/// numbers and times, into a whole file at `output` (summary, indexes, rosbag2 metadata). `output` is never
+/// overwritten: when it exists the file gets a suffix ([`RecoverReport::output`] is the path written).
+///
+/// It streams: the input is read in pieces and one chunk at a time (each chunk's CRC is checked before any of
+/// its messages is taken, so a chunk cut short contributes nothing), and the output's chunks are closed every
+/// `chunk_size_bytes`, so memory stays bounded by the largest chunk, whatever the file's size.
 pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, Error> {
+    use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    use std::io::Read;
+
     if input == output {
         return Err(Error::BadLog {
             path: input.to_owned(),
             reason: "recover needs an output different from its input".into(),
         });
     }
-    let log = Log::open(input)?;
+    let mut file = std::fs::File::open(input).map_err(|e| Error::io(input, e))?;
+    let mut magic = [0u8; 8];
+    let n = read_full(&mut file, &mut magic).map_err(|e| Error::io(input, e))?;
+    if n < magic.len() || !magic.starts_with(mcap::MAGIC) {
+        return Err(Error::BadLog {
+            path: input.to_owned(),
+            reason: "not an MCAP file (no magic bytes)".into(),
+        });
+    }
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(RECOVER_RECORD_LIMIT),
+    );
     let config = Config::default();
     let mut out = Recording::create(output, &config)?;
+    let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
+    let mut channels: HashMap<u16, (String, String, u16)> = HashMap::new();
     let mut index: HashMap<u16, usize> = HashMap::new();
-    let read = log.for_each(|m| {
-        let i = match index.get(&m.channel.id) {
-            Some(&i) => i,
-            None => {
-                let schema = m
-                    .channel
-                    .schema
-                    .as_ref()
-                    .map(|s| (s.name.as_str(), s.encoding.as_str(), s.data.as_ref()));
-                let i = out.add_foreign_channel(&m.channel.topic, &m.channel.message_encoding, schema)?;
-                index.insert(m.channel.id, i);
-                i
+    let mut messages = 0u64;
+    let mut complete = false;
+    let mut stopped = None;
+    while let Some(event) = reader.next_event() {
+        let event = match event {
+            Ok(e) => e,
+            Err(e) => {
+                stopped = Some(e.to_string());
+                break;
             }
         };
-        out.write_foreign(i, m.sequence, m.log_time, m.publish_time, &m.data)
-    })?;
+        match event {
+            LinearReadEvent::ReadRequest(need) => {
+                let buf = reader.insert(need.min(1 << 20));
+                let got = file.read(buf).map_err(|e| Error::io(input, e))?;
+                reader.notify_read(got);
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                let record = match mcap::parse_record(opcode, data) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        stopped = Some(e.to_string());
+                        break;
+                    }
+                };
+                match record {
+                    mcap::records::Record::Schema { header, data } => {
+                        schemas.insert(header.id, (header.name, header.encoding, data.into_owned()));
+                    }
+                    mcap::records::Record::Channel(c) => {
+                        channels.insert(c.id, (c.topic, c.message_encoding, c.schema_id));
+                    }
+                    mcap::records::Record::Message { header, data } => {
+                        let i = match index.get(&header.channel_id) {
+                            Some(&i) => i,
+                            None => {
+                                let Some((topic, encoding, schema_id)) = channels.get(&header.channel_id)
+                                else {
+                                    stopped = Some(format!(
+                                        "a message on channel {} that no channel record declares",
+                                        header.channel_id
+                                    ));
+                                    break;
+                                };
+                                let schema = schemas
+                                    .get(schema_id)
+                                    .map(|(n, e, d)| (n.as_str(), e.as_str(), d.as_slice()));
+                                let i = out.add_foreign_channel(topic, encoding, schema)?;
+                                index.insert(header.channel_id, i);
+                                i
+                            }
+                        };
+                        out.write_foreign(i, header.sequence, header.log_time, header.publish_time, &data)?;
+                        messages += 1;
+                    }
+                    mcap::records::Record::Footer(_) => complete = true,
+                    _ => {}
+                }
+            }
+        }
+    }
+    let output = out.path().to_owned();
     let written = out.finish()?;
     Ok(RecoverReport {
         input: input.to_owned(),
-        output: output.to_owned(),
-        read,
+        output,
+        read: ReadOutcome {
+            messages,
+            complete: complete && stopped.is_none(),
+            stopped,
+        },
         written,
+        peak_rss_bytes: peak_rss_bytes(),
     })
+}
+
+/// Reads until `buf` is full or the file ends; returns the bytes read.
+fn read_full(file: &mut std::fs::File, buf: &mut [u8]) -> std::io::Result<usize> {
+    use std::io::Read;
+    let mut n = 0;
+    while n < buf.len() {
+        match file.read(&mut buf[n..])? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    Ok(n)
+}
+
+/// This process's peak resident set size so far (`VmHWM` in `/proc/self/status`), bytes; 0 where unknown.
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
 }

@@ -2,8 +2,10 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::{BufWriter, Seek, Write};
-use std::path::Path;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use comanip_protocol::{StreamInfo, schema_text, streams};
 use mcap::records::{MessageHeader, Metadata};
@@ -65,10 +67,117 @@ struct Channel {
     count: ChannelCount,
 }
 
-/// An MCAP file being written: channels are added as their streams first appear.
+/// The file under a [`Recording`]: buffered, `fsync`ed at every flush (so at the end of every chunk), and
+/// refusing every operation after one failed, so a full disk (ENOSPC) or an I/O error (EIO) is reported once
+/// and nothing half-written follows it (not even the summary the MCAP writer tries when dropped).
+#[derive(Debug)]
+pub struct SyncFile {
+    inner: BufWriter<File>,
+    position: u64,
+    size: Arc<AtomicU64>,
+    failed: bool,
+}
+
+impl SyncFile {
+    fn new(file: File) -> Self {
+        Self {
+            inner: BufWriter::with_capacity(1 << 20, file),
+            position: 0,
+            size: Arc::new(AtomicU64::new(0)),
+            failed: false,
+        }
+    }
+
+    fn check(&self) -> std::io::Result<()> {
+        if self.failed {
+            return Err(std::io::Error::other("an earlier write to this file failed"));
+        }
+        Ok(())
+    }
+
+    fn note<T>(&mut self, result: std::io::Result<T>) -> std::io::Result<T> {
+        if result.is_err() {
+            self.failed = true;
+        }
+        result
+    }
+}
+
+impl Write for SyncFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.check()?;
+        let n = self.inner.write(buf);
+        let n = self.note(n)?;
+        self.position += n as u64;
+        self.size.fetch_max(self.position, Ordering::Relaxed);
+        Ok(n)
+    }
+
+    /// Writes the buffer out and `fsync`s the data (`sync_data`): what is flushed survives a power cut.
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.check()?;
+        let flushed = self.inner.flush();
+        self.note(flushed)?;
+        let synced = self.inner.get_ref().sync_data();
+        self.note(synced)
+    }
+}
+
+impl Seek for SyncFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        self.check()?;
+        let p = self.inner.seek(pos);
+        let p = self.note(p)?;
+        self.position = p;
+        Ok(p)
+    }
+}
+
+/// Creates a file at `path`, or, when a file of that name exists, at `path` with `-1`, `-2`, ... before its
+/// extension: an existing file is never truncated. Returns the file and the path it has.
+pub fn create_new_file(path: &Path) -> Result<(File, PathBuf), Error> {
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "recording".to_owned(), |s| s.to_string_lossy().into_owned());
+    let ext = path.extension().map(|e| e.to_string_lossy().into_owned());
+    for n in 0..10_000u32 {
+        let candidate = if n == 0 {
+            path.to_owned()
+        } else {
+            let name = match &ext {
+                Some(e) => format!("{stem}-{n}.{e}"),
+                None => format!("{stem}-{n}"),
+            };
+            path.with_file_name(name)
+        };
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&candidate)
+        {
+            Ok(file) => return Ok((file, candidate)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(Error::io(candidate, e)),
+        }
+    }
+    Err(Error::io(
+        path,
+        std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            "10000 files of this name exist",
+        ),
+    ))
+}
+
+/// An MCAP file being written: channels are added as their streams first appear. A chunk is closed (and, on a
+/// [`SyncFile`], `fsync`ed) when its messages pass `chunk_size_bytes` and at every [`Recording::flush`].
 pub struct Recording<W: Write + Seek> {
     writer: mcap::Writer<W>,
     file_name: String,
+    path: PathBuf,
+    size: Option<Arc<AtomicU64>>,
+    chunk_size: u64,
+    open_chunk_bytes: u64,
     by_key: HashMap<String, usize>,
     channels: Vec<Channel>,
     schemas: HashMap<&'static str, u16>,
@@ -96,18 +205,25 @@ pub(crate) fn write_options(config: &Config) -> mcap::WriteOptions {
         .library(concat!("comanip-recorder/", env!("CARGO_PKG_VERSION")))
         .compression(compression)
         .compression_level(level)
-        .chunk_size(Some(config.chunk_size_bytes))
+        // Chunks are closed by `Recording` itself, through `flush`, so each one ends with an fsync.
+        .chunk_size(None)
 }
 
-impl Recording<BufWriter<File>> {
-    /// Creates (or truncates) the file at `path`.
+impl Recording<SyncFile> {
+    /// Creates a new file at `path`; when one of that name exists, at `path` with a suffix (`run-1.mcap`):
+    /// an existing file is never overwritten. [`Recording::path`] is the file's path.
     pub fn create(path: &Path, config: &Config) -> Result<Self, Error> {
-        let file = File::create(path).map_err(|e| Error::io(path, e))?;
+        let (file, path) = create_new_file(path)?;
         let name = path.file_name().map_or_else(
             || "recording.mcap".to_owned(),
             |n| n.to_string_lossy().into_owned(),
         );
-        Self::new(BufWriter::with_capacity(1 << 20, file), &name, config)
+        let file = SyncFile::new(file);
+        let size = file.size.clone();
+        let mut recording = Self::new(file, &name, config)?;
+        recording.path = path;
+        recording.size = Some(size);
+        Ok(recording)
     }
 }
 
@@ -118,6 +234,10 @@ impl<W: Write + Seek> Recording<W> {
         Ok(Self {
             writer,
             file_name: file_name.to_owned(),
+            path: PathBuf::from(file_name),
+            size: None,
+            chunk_size: config.chunk_size_bytes,
+            open_chunk_bytes: 0,
             by_key: HashMap::new(),
             channels: Vec::new(),
             schemas: HashMap::new(),
@@ -159,6 +279,8 @@ impl<W: Write + Seek> Recording<W> {
             publish_time,
         };
         self.writer.write_to_known_channel(&header, data)?;
+        // A message record's header is 31 bytes (opcode, length, channel, sequence, two times).
+        self.open_chunk_bytes += data.len() as u64 + 31;
         channel.sequence = channel.sequence.wrapping_add(1);
         channel.count.messages += 1;
         channel.count.bytes += data.len() as u64;
@@ -166,6 +288,9 @@ impl<W: Write + Seek> Recording<W> {
             None => (log_time, log_time),
             Some((a, b)) => (a.min(log_time), b.max(log_time)),
         });
+        if self.open_chunk_bytes >= self.chunk_size {
+            self.flush()?;
+        }
         Ok(())
     }
 
@@ -204,10 +329,22 @@ impl<W: Write + Seek> Recording<W> {
         Ok(self.channels.len() - 1)
     }
 
-    /// Closes the open chunk and flushes the file, so everything written so far survives a SIGKILL.
+    /// Closes the open chunk and flushes the file (on a [`SyncFile`], with an fsync), so everything written so
+    /// far survives a SIGKILL (and, fsynced, a power cut).
     pub fn flush(&mut self) -> Result<(), Error> {
         self.writer.flush()?;
+        self.open_chunk_bytes = 0;
         Ok(())
+    }
+
+    /// The file's path (for [`Recording::create`], with the suffix it may have got).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Bytes in the file so far (0 when not writing to a [`SyncFile`]).
+    pub fn file_bytes(&self) -> u64 {
+        self.size.as_ref().map_or(0, |s| s.load(Ordering::Relaxed))
     }
 
     /// Samples skipped so far on `key`, a key that names no comanip stream.

@@ -10,11 +10,7 @@ fn key(i: usize) -> String {
 }
 
 /// Writes `n` ticks of the eight load streams, 1 ms apart, flushing every `flush_every` ticks.
-fn write_file(
-    path: &std::path::Path,
-    n: u64,
-    flush_every: u64,
-) -> Recording<std::io::BufWriter<std::fs::File>> {
+fn write_file(path: &std::path::Path, n: u64, flush_every: u64) -> Recording<comanip_recorder::SyncFile> {
     let mut rec = Recording::create(path, &Config::default()).unwrap();
     for k in 0..n {
         for i in 0..8 {
