@@ -79,6 +79,12 @@ def!(
     "comanip_msgs/TareRequest.msg",
     [HEADER]
 );
+def!(
+    RECORDER_STATUS,
+    "comanip_msgs/msg/RecorderStatus",
+    "comanip_msgs/RecorderStatus.msg",
+    [HEADER]
+);
 
 use crate::ros::{HEADER, POINT, POSE, TWIST, VECTOR3, WRENCH};
 
@@ -454,8 +460,131 @@ pub enum DriverMode {
     Fallback = 2,
     /// The wrench is stale or invalid: holding position.
     Hold = 3,
-    /// The robot state is stale: not commanding.
+    /// The robot state is stale (not commanding), or a protective stop: braked to rest and holding, latched until
+    /// the inputs are healthy again for `timing.stop_release_s`.
     Stopped = 4,
+    /// A measured force above the quasi-static limit: zero force reference and the lowest safe impedance, so the
+    /// robot yields to the force and backs off rather than holding a clamp.
+    Compliant = 5,
+}
+
+/// A fault the driver reports in `DriverStatus.faults` (by [`DriverFault::name`]) and `DriverStatus.fault_flags`
+/// (bit [`DriverFault::bit`]). Match on this enum, never on the strings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum DriverFault {
+    /// No plan has been received (fallback).
+    NoPlan = 0,
+    /// The last plan expired (fallback).
+    PlanExpired = 1,
+    /// The wrench is missing or older than `timing.wrench_timeout_s` on the robot clock (hold).
+    WrenchStale = 2,
+    /// The wrench is non-finite or beyond the plausible range (hold).
+    WrenchInvalid = 3,
+    /// No robot state for `timing.state_timeout_s` of wall time (stopped, not commanding).
+    StateStale = 4,
+    /// The robot state was invalid (hold).
+    StateInvalid = 5,
+    /// A limit clipped a command.
+    Limit = 6,
+    /// The final check refused the computed command (hold).
+    InvalidCommand = 7,
+    /// The robot started outside the workspace box: only motion towards it is allowed.
+    OutsideWorkspace = 8,
+    /// The bus refused wrench payloads it could not decode or validate.
+    WrenchDecodeRejected = 9,
+    /// A tick's bounded wait for the wrench of its state's instant ran out.
+    WrenchLate = 10,
+    /// The wrench is stamped ahead of the robot clock by more than `timing.max_clock_ahead_s` (hold).
+    WrenchStampAhead = 11,
+    /// No new wrench arrived for `timing.wrench_silent_s` of wall time while robot states kept coming: the
+    /// wall-clock watchdog, which holds whatever the stamps say (hold).
+    WrenchSilent = 12,
+    /// A robot state stamped further ahead of the robot clock than `timing.max_clock_jump_s` (plus the wall
+    /// time since the previous state): not used to advance the clock (hold) until the following states confirm
+    /// the new clock.
+    StateStampFuture = 13,
+    /// The robot clock jumped back (or a forward jump was confirmed): every plan was dropped, the admittance
+    /// restarted on the new clock.
+    ClockReset = 14,
+    /// No plan arrived for `timing.plan_silent_s` of wall time while one was being rendered: the plan is
+    /// dropped whatever its validity on the robot clock says (fallback).
+    PlanSilent = 15,
+    /// The measured force exceeded the quasi-static limit of the cell's body regions (compliant).
+    ForceQuasiStatic = 16,
+    /// The measured force exceeded the transient limit (protective stop).
+    ForceTransient = 17,
+    /// A protective stop is latched (a transient force, or a hold that lasted `timing.fault_stop_s`).
+    ProtectiveStop = 18,
+    /// A plan was refused (outside the envelope, expired, ...; counted per reason in `reject_counts`).
+    PlanRejected = 19,
+}
+
+impl DriverFault {
+    /// Every fault, bit `i` at index `i`.
+    pub const ALL: [DriverFault; 20] = [
+        Self::NoPlan,
+        Self::PlanExpired,
+        Self::WrenchStale,
+        Self::WrenchInvalid,
+        Self::StateStale,
+        Self::StateInvalid,
+        Self::Limit,
+        Self::InvalidCommand,
+        Self::OutsideWorkspace,
+        Self::WrenchDecodeRejected,
+        Self::WrenchLate,
+        Self::WrenchStampAhead,
+        Self::WrenchSilent,
+        Self::StateStampFuture,
+        Self::ClockReset,
+        Self::PlanSilent,
+        Self::ForceQuasiStatic,
+        Self::ForceTransient,
+        Self::ProtectiveStop,
+        Self::PlanRejected,
+    ];
+
+    /// The bit of this fault in `DriverStatus.fault_flags`.
+    pub const fn bit(self) -> u64 {
+        1 << self as u8
+    }
+
+    /// The name reported in `DriverStatus.faults`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::NoPlan => "no_plan",
+            Self::PlanExpired => "plan_expired",
+            Self::WrenchStale => "wrench_stale",
+            Self::WrenchInvalid => "wrench_invalid",
+            Self::StateStale => "state_stale",
+            Self::StateInvalid => "state_invalid",
+            Self::Limit => "limit",
+            Self::InvalidCommand => "invalid_command",
+            Self::OutsideWorkspace => "outside_workspace",
+            Self::WrenchDecodeRejected => "wrench_decode_rejected",
+            Self::WrenchLate => "wrench_late",
+            Self::WrenchStampAhead => "wrench_stamp_ahead",
+            Self::WrenchSilent => "wrench_silent",
+            Self::StateStampFuture => "state_stamp_future",
+            Self::ClockReset => "clock_reset",
+            Self::PlanSilent => "plan_silent",
+            Self::ForceQuasiStatic => "force_quasi_static",
+            Self::ForceTransient => "force_transient",
+            Self::ProtectiveStop => "protective_stop",
+            Self::PlanRejected => "plan_rejected",
+        }
+    }
+
+    /// The fault named `name`, if there is one.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|f| f.name() == name)
+    }
+
+    /// The faults whose bits are set in `flags`, in bit order.
+    pub fn in_flags(flags: u64) -> impl Iterator<Item = DriverFault> {
+        Self::ALL.into_iter().filter(move |f| flags & f.bit() != 0)
+    }
 }
 
 /// `comanip_msgs/msg/DriverStatus`: what the 1 kHz admittance driver is doing and why.
@@ -497,6 +626,29 @@ pub struct DriverStatus {
     pub wrench_late: u64,
     /// Loop period statistics.
     pub timing: LoopTiming,
+    /// The faults of `faults` as bits: bit `i` is [`DriverFault`] `i` ([`DriverStatus::has_fault`]).
+    pub fault_flags: u64,
+    /// Largest measured force (norm) in the report's window, N.
+    pub peak_force_n: f64,
+    /// The quasi-static force limit in force (the lowest of the cell's body regions), N.
+    pub quasi_static_limit_n: f64,
+    /// The transient force limit in force, N.
+    pub transient_limit_n: f64,
+    /// Times the measured force crossed a limit (compliant or stop) since start.
+    pub force_limit_events: u64,
+    /// Ticks with a clock fault (a stamp ahead of the robot clock, a jump, a reset) since start.
+    pub clock_faults: u64,
+    /// Robot clock resets since start (each dropped every plan).
+    pub clock_resets: u64,
+    /// Protective stops since start.
+    pub stops: u64,
+}
+
+impl DriverStatus {
+    /// Whether `fault` is among this report's faults.
+    pub fn has_fault(&self, fault: DriverFault) -> bool {
+        self.fault_flags & fault.bit() != 0
+    }
 }
 
 impl Validate for DriverStatus {
@@ -521,6 +673,9 @@ impl Validate for DriverStatus {
         for (i, r) in self.reject_reasons.iter().enumerate() {
             string(&format!("reject_reasons[{i}]"), r)?;
         }
+        finite("peak_force_n", self.peak_force_n)?;
+        finite("quasi_static_limit_n", self.quasi_static_limit_n)?;
+        finite("transient_limit_n", self.transient_limit_n)?;
         self.timing.validate().map_err(|e| e.within("timing"))
     }
 }
@@ -585,12 +740,103 @@ pub struct SensingStatus {
     pub rejected: u64,
     /// Faults active now.
     pub faults: Vec<String>,
+    /// The faults of `faults` as bits: bit `i` is [`SensingFault`] `i` ([`SensingStatus::has_fault`]).
+    pub fault_flags: u64,
+    /// The bias before the last tare, sensor frame (with `bias`, the old and the new bias).
+    pub previous_bias: Wrench,
+    /// Tares completed since start (the start-up tare included).
+    pub tares: u64,
+    /// Tares refused since start (force above `tare_max_force_n`, or the tool moving).
+    pub tares_refused: u64,
+}
+
+impl SensingStatus {
+    /// Whether `fault` is among this report's faults.
+    pub fn has_fault(&self, fault: SensingFault) -> bool {
+        self.fault_flags & fault.bit() != 0
+    }
+}
+
+/// A fault sensing reports in `SensingStatus.faults` (by [`SensingFault::name`]) and `fault_flags`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum SensingFault {
+    /// No raw sample within the stale timeout (wall clock).
+    Stale = 0,
+    /// The start-up tare has not completed.
+    NotTared = 1,
+    /// No robot state seen (no orientation for gravity compensation).
+    NoRobotState = 2,
+    /// A non-finite sample was seen in the window.
+    ImplausibleNonFinite = 3,
+    /// An out-of-range sample was seen in the window.
+    ImplausibleOutOfRange = 4,
+    /// A saturated sample was seen in the window.
+    ImplausibleSaturated = 5,
+    /// A jump was seen in the window.
+    ImplausibleJump = 6,
+    /// The bus rejected samples it could not decode or validate in the window.
+    DecodeRejected = 7,
+    /// A tare was refused in the window: the force was above `tare_max_force_n`.
+    TareRefusedForce = 8,
+    /// A tare was refused in the window: the tool moved faster than `tare_max_speed_m_s`.
+    TareRefusedMotion = 9,
+}
+
+impl SensingFault {
+    /// Every fault, bit `i` at index `i`.
+    pub const ALL: [SensingFault; 10] = [
+        Self::Stale,
+        Self::NotTared,
+        Self::NoRobotState,
+        Self::ImplausibleNonFinite,
+        Self::ImplausibleOutOfRange,
+        Self::ImplausibleSaturated,
+        Self::ImplausibleJump,
+        Self::DecodeRejected,
+        Self::TareRefusedForce,
+        Self::TareRefusedMotion,
+    ];
+
+    /// The bit of this fault in `SensingStatus.fault_flags`.
+    pub const fn bit(self) -> u64 {
+        1 << self as u8
+    }
+
+    /// The name reported in `SensingStatus.faults`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Stale => "stale",
+            Self::NotTared => "not_tared",
+            Self::NoRobotState => "no_robot_state",
+            Self::ImplausibleNonFinite => "implausible_non_finite",
+            Self::ImplausibleOutOfRange => "implausible_out_of_range",
+            Self::ImplausibleSaturated => "implausible_saturated",
+            Self::ImplausibleJump => "implausible_jump",
+            Self::DecodeRejected => "decode_rejected",
+            Self::TareRefusedForce => "tare_refused_force",
+            Self::TareRefusedMotion => "tare_refused_motion",
+        }
+    }
+
+    /// The fault named `name`, if there is one.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.iter().copied().find(|f| f.name() == name)
+    }
+
+    /// The faults whose bits are set in `flags`, in bit order.
+    pub fn in_flags(flags: u64) -> impl Iterator<Item = SensingFault> {
+        Self::ALL.into_iter().filter(move |f| flags & f.bit() != 0)
+    }
 }
 
 impl Validate for SensingStatus {
     fn validate(&self) -> Result<(), ValidationError> {
         header(&self.header)?;
         self.bias.validate().map_err(|e| e.within("bias"))?;
+        self.previous_bias
+            .validate()
+            .map_err(|e| e.within("previous_bias"))?;
         length("faults", self.faults.len(), 64)?;
         for (i, f) in self.faults.iter().enumerate() {
             string(&format!("faults[{i}]"), f)?;
@@ -627,4 +873,52 @@ impl Validate for TareRequest {
 
 impl Message for TareRequest {
     const DEF: &'static MsgDef = &TARE_REQUEST;
+}
+
+/// The recorder's state (`RecorderStatus.state`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize_repr, Deserialize_repr)]
+#[repr(u8)]
+pub enum RecorderState {
+    /// Writing.
+    #[default]
+    Recording = 0,
+    /// A write failed: nothing more is written, the recorder is unhealthy and exits non-zero when stopped.
+    Error = 1,
+}
+
+/// `comanip_msgs/msg/RecorderStatus`: the recorder's health, 1 Hz and at once on a write error.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RecorderStatus {
+    /// Wall-clock time of the report.
+    pub header: Header,
+    /// Recording, or stopped by a write error.
+    pub state: RecorderState,
+    /// The file being written (the last one, after an error).
+    pub file: String,
+    /// Files written so far (more than one when splitting).
+    pub files: u32,
+    /// Samples that arrived.
+    pub received: u64,
+    /// Messages written.
+    pub written: u64,
+    /// Samples dropped: the writer's queue was full, or a write had failed.
+    pub dropped: u64,
+    /// Messages lost before they arrived: gaps in each publisher's sequence number.
+    pub lost: u64,
+    /// Bytes in the current file.
+    pub file_bytes: u64,
+    /// The write error, empty while recording.
+    pub error: String,
+}
+
+impl Validate for RecorderStatus {
+    fn validate(&self) -> Result<(), ValidationError> {
+        header(&self.header)?;
+        string("file", &self.file)?;
+        string("error", &self.error)
+    }
+}
+
+impl Message for RecorderStatus {
+    const DEF: &'static MsgDef = &RECORDER_STATUS;
 }

@@ -10,8 +10,8 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::msgs::{
-    Belief, DriverStatus, Ergonomics, ImpedancePlan, RobotCommand, RobotState, SensingStatus, SimTruth,
-    TareRequest,
+    Belief, DriverStatus, Ergonomics, ImpedancePlan, RecorderStatus, RobotCommand, RobotState, SensingStatus,
+    SimTruth, TareRequest,
 };
 use crate::ros::{Clock, WrenchStamped};
 use crate::{DecodeError, Message, decode};
@@ -273,6 +273,13 @@ pub const SIM_TRUTH: Stream<SimTruth> = Stream::new(
 );
 /// Simulation clock (lockstep mode), 1 kHz.
 pub const SIM_CLOCK: Stream<Clock> = Stream::new("sim/clock", 1000.0, SENSOR, "simulation time (sim)");
+/// Recorder health, 1 Hz and at once on a write error.
+pub const RECORDER_STATUS: Stream<RecorderStatus> = Stream::new(
+    "recorder/status",
+    1.0,
+    STATUS,
+    "file, counts, messages lost, write errors (recorder)",
+);
 
 /// Every stream of a cell.
 pub const ALL: &[StreamInfo] = &[
@@ -288,6 +295,7 @@ pub const ALL: &[StreamInfo] = &[
     DRIVER_STATUS.info(),
     SIM_TRUTH.info(),
     SIM_CLOCK.info(),
+    RECORDER_STATUS.info(),
 ];
 
 /// The stream with key name `name` (`ft/raw`), or with full key `comanip/<cell>/<name>`.

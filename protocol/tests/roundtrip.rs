@@ -132,10 +132,14 @@ proptest! {
                                 shoulder: p, elbow: p, hand: p, reachable: true });
         roundtrip(&SimTruth { header: h.clone(), human_force: w, contact_force: w, disturbance_force: w,
                               goal: "left".into(), goal_index: 1, in_contact: true, penetration: 1e-3, shoulder: p });
-        roundtrip(&SensingStatus { header: h.clone(), bias: w, samples: n, rejected: n / 2, faults: faults.clone() });
+        roundtrip(&SensingStatus { header: h.clone(), bias: w, samples: n, rejected: n / 2, faults: faults.clone(),
+                                   fault_flags: n, previous_bias: w, tares: n, tares_refused: n / 3 });
         roundtrip(&DriverStatus { header: h.clone(), mode: DriverMode::Fallback, active_plan_id: n, mass: [10.0; 6],
                                   damping: [800.0; 6], force_reference: w, faults: faults.clone(), ticks: n,
-                                  reject_counts: vec![n; faults.len()], reject_reasons: faults, ..Default::default() });
+                                  reject_counts: vec![n; faults.len()], reject_reasons: faults, fault_flags: n,
+                                  peak_force_n: 141.5, quasi_static_limit_n: 140.0, transient_limit_n: 280.0,
+                                  force_limit_events: n, clock_faults: n, clock_resets: n / 2, stops: n / 3,
+                                  ..Default::default() });
         roundtrip(&TareRequest { header: h.clone(), samples: 100 });
         roundtrip(&Clock { clock: h.stamp });
     }
