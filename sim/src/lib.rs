@@ -37,6 +37,6 @@ pub use person::Goal;
 pub use robot::{RobotCommand, RobotState};
 pub use scenario::{
     Behaviour, ContactConfig, DT, DisturbanceConfig, EnvironmentConfig, GoalConfig, GoalSwitch, PersonConfig,
-    RobotConfig, Scenario, ScenarioError, SensorConfig, TipShape, ToolConfig,
+    PersonVariation, RobotConfig, Scenario, ScenarioError, SensorConfig, TipShape, ToolConfig,
 };
 pub use sim::{GRAVITY, Sim, SimError, SimOutput, Truth, point_in_world};

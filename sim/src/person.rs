@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use rand::Rng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
@@ -84,9 +84,14 @@ fn min_jerk(tau: f64) -> (f64, f64) {
 }
 
 impl Person {
-    /// `goal_rng` draws the per-trial goal variation, `noise_rng` the force noise.
+    /// `goal_rng` draws the per-trial goal variation, `noise_rng` the force noise; the person's own
+    /// trial-to-trial variation (`cfg.variation`) comes from stream 7 of `noise_rng`'s seed.
     pub(crate) fn new(cfg: &PersonConfig, goal_rng: &mut ChaCha8Rng, noise_rng: ChaCha8Rng) -> Self {
-        let goals: Vec<Goal> = cfg
+        let mut variation_rng = ChaCha8Rng::from_seed(noise_rng.get_seed());
+        variation_rng.set_stream(7);
+        let mut cfg = cfg.clone();
+        let path = cfg.variation.path_m;
+        let mut goals: Vec<Goal> = cfg
             .goals
             .iter()
             .map(|g| {
@@ -104,21 +109,49 @@ impl Person {
                 }
             })
             .collect();
+        // The person's own variation: arm impedance, push and speed factors, then the path to each goal.
+        let v = cfg.variation.clone();
+        let mut factor = |x: f64| {
+            if x > 0.0 {
+                1.0 + variation_rng.random_range(-x..=x)
+            } else {
+                1.0
+            }
+        };
+        let (k, f, s) = (factor(v.stiffness), factor(v.max_force), factor(v.speed));
+        cfg.stiffness_n_per_m *= k;
+        cfg.damping_ns_per_m *= k;
+        cfg.max_force_n *= f;
+        cfg.speed_m_s *= s;
+        if path.iter().any(|p| *p > 0.0) {
+            for goal in &mut goals {
+                let last = goal.waypoints.len() - 1;
+                for w in &mut goal.waypoints[..last] {
+                    for (c, p) in w.iter_mut().zip(path) {
+                        if p > 0.0 {
+                            *c += variation_rng.random_range(-p..=p);
+                        }
+                    }
+                }
+            }
+        }
         let index = |name: &str| goals.iter().position(|g| &*g.name == name).unwrap_or(0);
         let schedule: Vec<(f64, usize)> = cfg.schedule.iter().map(|s| (s.at_s, index(&s.goal))).collect();
+        let noise_pole = (-2.0 * std::f64::consts::PI * cfg.noise_bandwidth_hz * DT).exp();
+        let shoulder = cfg.shoulder_m;
         Self {
-            cfg: cfg.clone(),
+            cfg,
             goals,
             schedule,
             next_switch: 0,
             goal: 0,
             waypoint: 0,
             segment: None,
-            attractor: cfg.shoulder_m,
+            attractor: shoulder,
             attractor_vel: [0.0; 3],
             noise: [0.0; 3],
-            noise_pole: (-2.0 * std::f64::consts::PI * cfg.noise_bandwidth_hz * DT).exp(),
-            shoulder: cfg.shoulder_m,
+            noise_pole,
+            shoulder,
             rng: noise_rng,
         }
     }

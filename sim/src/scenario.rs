@@ -298,6 +298,25 @@ pub struct PersonConfig {
     /// Goal switches in time order; empty means the first goal throughout.
     #[serde(default)]
     pub schedule: Vec<GoalSwitch>,
+    /// How the person's demonstrations differ from trial to trial (seeded); default: not at all.
+    #[serde(default)]
+    pub variation: PersonVariation,
+}
+
+/// Seeded trial-to-trial variation of the person, as between a person's demonstrations: each trial draws
+/// uniform factors `1 +- x` and shifts `+- x` (random stream 7 of the seed). Every field defaults to 0 (none).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PersonVariation {
+    /// Relative +- of the arm stiffness and damping (one factor for both), 0 ..= 0.9.
+    pub stiffness: f64,
+    /// Relative +- of the force saturation `max_force_n` (the push the person settles at), 0 ..= 0.9.
+    pub max_force: f64,
+    /// Relative +- of the demonstrating speed `speed_m_s`, 0 ..= 0.9.
+    pub speed: f64,
+    /// +- shift (m, per axis, each 0 ..= 0.5) of every waypoint but the last of each goal, drawn per
+    /// waypoint: the path to a goal varies, the goal itself only by `goals[].variation_m`.
+    pub path_m: [f64; 3],
 }
 
 /// Polishing spindle vibration: a rotating unbalance plus high-passed broadband noise.
@@ -717,6 +736,13 @@ impl PersonConfig {
         vector("person.shoulder_m", &self.shoulder_m, 10.0, "m")?;
         range("person.upper_arm_m", self.upper_arm_m, 0.1, 1.0, "m")?;
         range("person.lower_arm_m", self.lower_arm_m, 0.1, 1.0, "m")?;
+        let v = &self.variation;
+        range("person.variation.stiffness", v.stiffness, 0.0, 0.9, "(relative)")?;
+        range("person.variation.max_force", v.max_force, 0.0, 0.9, "(relative)")?;
+        range("person.variation.speed", v.speed, 0.0, 0.9, "(relative)")?;
+        for (j, p) in v.path_m.iter().enumerate() {
+            range(&format!("person.variation.path_m[{j}]"), *p, 0.0, 0.5, "m")?;
+        }
         if self.goals.is_empty() {
             return Err(ScenarioError::Invalid {
                 key: "person.goals".into(),
