@@ -1,4 +1,4 @@
-//! `comanip dashboard [--save FILE.rrd | --connect URL]`: draw the cell live in Rerun.
+//! `comanip dashboard [--save FILE.rrd | --viewer URL]`: draw the cell live in Rerun.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -10,11 +10,12 @@ use comanip_dashboard::Config;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Write the recording to this .rrd file instead of streaming to a viewer.
-    #[arg(long, conflicts_with = "connect")]
+    #[arg(long, conflicts_with = "viewer")]
     save: Option<PathBuf>,
-    /// The viewer's gRPC proxy URL (start one with `rerun`).
-    #[arg(long)]
-    connect: Option<String>,
+    /// The viewer's gRPC proxy URL (start one with `rerun`). Not `--connect`: that is the global zenoh flag, and
+    /// two flags with one clap id overwrite each other.
+    #[arg(long, value_name = "URL")]
+    viewer: Option<String>,
     /// Highest rate of any stream sent to the viewer, Hz (1 kHz streams are decimated to it).
     #[arg(long, default_value_t = 100.0)]
     max_rate: f64,
@@ -31,7 +32,7 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
     if let Some(path) = &args.save {
         config.save = path.to_string_lossy().into_owned();
     }
-    if let Some(url) = &args.connect {
+    if let Some(url) = &args.viewer {
         config.connect = url.clone();
     }
     config.validate()?;
@@ -44,4 +45,51 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
     let report = comanip_dashboard::dashboard(&bus, &config, &shutdown, duration)?;
     eprint!("{report}");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use crate::{Cli, Command};
+
+    fn parse(argv: &[&str]) -> (Vec<String>, Option<String>) {
+        let cli = Cli::try_parse_from(argv).expect("the command line parses");
+        let Command::Dashboard(args) = cli.command else {
+            panic!("not the dashboard command");
+        };
+        (cli.connect.connect, args.viewer)
+    }
+
+    #[test]
+    fn the_viewer_url_and_the_zenoh_endpoint_are_separate_flags() {
+        let (zenoh, viewer) = parse(&[
+            "comanip",
+            "dashboard",
+            "--connect",
+            "tcp/10.0.0.2:7447",
+            "--viewer",
+            "rerun+http://10.0.0.3:9876/proxy",
+        ]);
+        assert_eq!(zenoh, ["tcp/10.0.0.2:7447"]);
+        assert_eq!(viewer.as_deref(), Some("rerun+http://10.0.0.3:9876/proxy"));
+
+        let (zenoh, viewer) = parse(&["comanip", "-e", "tcp/10.0.0.2:7447", "dashboard"]);
+        assert_eq!(zenoh, ["tcp/10.0.0.2:7447"]);
+        assert_eq!(viewer, None);
+    }
+
+    #[test]
+    fn saving_and_streaming_to_a_viewer_exclude_each_other() {
+        let err = Cli::try_parse_from([
+            "comanip",
+            "dashboard",
+            "--save",
+            "a.rrd",
+            "--viewer",
+            "rerun+http://h/proxy",
+        ])
+        .expect_err("--save with --viewer is refused");
+        assert_eq!(err.kind(), clap::error::ErrorKind::ArgumentConflict);
+    }
 }
