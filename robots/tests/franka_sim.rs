@@ -1,0 +1,537 @@
+//! The Franka backend against franka-sim, a MuJoCo server speaking the FCI (v10) wire protocol with the robot's
+//! motion limits and communication constraints enforced, started through `scripts/franka-sim.sh` on loopback
+//! (the script installs it in a private virtualenv under the target directory on the first run).
+//!
+//! The cell, robot + sensing + driver in one process on one zenoh session exactly as `comanip run robot sensing
+//! driver` wires them (`child_cell` below, this test binary run again as a child process), runs under
+//! `SCHED_FIFO` 80 and franka-sim under 70 (both need root or CAP_SYS_NICE, as a cell PC's robot process does).
+//! This process is a zenoh peer of it that stands in for the F/T sensor (franka-sim estimates no external
+//! force): it answers each `robot/state` with an `ft/raw` sample of the scripted push, stamped with the state's
+//! instant, and publishes the plans. The tests take the franka-sim lock in turn (one simulated arm at a time on
+//! two cores).
+
+#![allow(clippy::unwrap_used)] // a test: a poisoned lock is a failed test
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use comanip_bus::{Bus, ConnectArgs};
+use comanip_protocol::msgs::{ImpedancePlan, ImpedanceStep, RobotState};
+use comanip_protocol::ros::{Header, Time, Vector3, Wrench, WrenchStamped};
+use comanip_protocol::streams;
+
+/// A child process, killed (SIGKILL) and reaped when dropped.
+struct Proc(std::process::Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Set in the child: the directory with the cell's configs and the endpoint to connect to.
+const CHILD_ENV: &str = "COMANIP_FRANKA_TEST_CELL";
+
+/// The cell process (run by the tests below as a child of this test binary; does nothing unless `CHILD_ENV` is
+/// set): the robot service, sensing and the driver on threads over one zenoh session, as `comanip run robot
+/// sensing driver` runs them, until the robot's `duration_s` ends or the process is killed. Prints the robot's
+/// report as `robot report {json}` on stderr.
+#[test]
+fn child_cell() {
+    let Ok(dir) = std::env::var(CHILD_ENV) else {
+        return;
+    };
+    let dir = PathBuf::from(dir);
+    let endpoint = std::fs::read_to_string(dir.join("endpoint")).expect("endpoint");
+    let bus = Bus::open(&ConnectArgs {
+        connect: vec![endpoint.trim().to_owned()],
+        cell: std::fs::read_to_string(dir.join("cell"))
+            .expect("cell")
+            .trim()
+            .to_owned(),
+        ..Default::default()
+    })
+    .expect("the cell's bus");
+    let robot = comanip_robots::Config::load(&dir.join("robot.toml")).expect("robot.toml");
+    let sensing = comanip_sensing::Config::load(&dir.join("sensing.toml")).expect("sensing.toml");
+    let driver = comanip_driver::Config::default();
+    let shutdown = comanip_bus::Shutdown::new();
+    let operator = comanip_robots::Operator::new();
+    std::thread::scope(|s| {
+        let (b, sd) = (&bus, &shutdown);
+        let sensing_thread = s.spawn(move || {
+            let r = comanip_sensing::run(b, &sensing, sd);
+            sd.trigger();
+            r
+        });
+        let driver_thread = s.spawn(move || {
+            let r = comanip_driver::run(b, &driver, sd);
+            sd.trigger();
+            r
+        });
+        let report = comanip_robots::run(&bus, &robot, &shutdown, &operator);
+        shutdown.trigger();
+        sensing_thread.join().expect("sensing thread").expect("sensing");
+        driver_thread.join().expect("driver thread").expect("driver");
+        let report = report.expect("the robot service");
+        eprintln!("{}", comanip_robots::summary(&report));
+        eprintln!(
+            "robot report {}",
+            serde_json::to_string(&report).expect("report JSON")
+        );
+    });
+}
+
+/// One franka-sim at a time.
+static SIM: Mutex<()> = Mutex::new(());
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn can_use_fifo() -> bool {
+    Command::new("chrt")
+        .args(["-f", "10", "true"])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+/// franka-sim on a free loopback port, stopped when dropped.
+struct FrankaSim {
+    port: u16,
+    log: PathBuf,
+}
+
+impl FrankaSim {
+    fn start() -> Self {
+        assert!(
+            can_use_fifo(),
+            "these tests run franka-sim and the cell under SCHED_FIFO, as a cell PC does: run them as root or with \
+             CAP_SYS_NICE"
+        );
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free port")
+            .port();
+        let out = Command::new(repo().join("scripts/franka-sim.sh"))
+            .args(["start", &port.to_string()])
+            .env("FRANKA_SIM_PRIORITY", "80")
+            .stderr(Stdio::inherit())
+            .output()
+            .expect("run scripts/franka-sim.sh");
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(out.status.success(), "scripts/franka-sim.sh start failed: {text}");
+        let log = text
+            .split_whitespace()
+            .skip_while(|w| *w != "log")
+            .nth(1)
+            .map(PathBuf::from)
+            .expect("the script names its log");
+        Self { port, log }
+    }
+
+    fn host(&self) -> String {
+        format!("127.0.0.1:{}", self.port)
+    }
+
+    fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for FrankaSim {
+    fn drop(&mut self) {
+        let _ = Command::new(repo().join("scripts/franka-sim.sh"))
+            .args(["stop", &self.port.to_string()])
+            .status();
+    }
+}
+
+/// `R^T v` for the unit quaternion `q` = `[x, y, z, w]`.
+fn rotate_back(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+    let [x, y, z, w] = q;
+    let r = [
+        [
+            1.0 - 2.0 * (y * y + z * z),
+            2.0 * (x * y - z * w),
+            2.0 * (x * z + y * w),
+        ],
+        [
+            2.0 * (x * y + z * w),
+            1.0 - 2.0 * (x * x + z * z),
+            2.0 * (y * z - x * w),
+        ],
+        [
+            2.0 * (x * z - y * w),
+            2.0 * (y * z + x * w),
+            1.0 - 2.0 * (x * x + y * y),
+        ],
+    ];
+    std::array::from_fn(|c| r[0][c] * v[0] + r[1][c] * v[1] + r[2][c] * v[2])
+}
+
+/// The cell under test: franka-sim, the cell process and this process's bus.
+struct Cell {
+    sim: FrankaSim,
+    dir: tempfile::TempDir,
+    bus: Bus,
+    comanip: Option<Proc>,
+}
+
+const SENSING: &str = "tare_samples = 200\n[tool]\nmass_kg = 0.0\ncom_m = [0.0, 0.0, 0.0]\n";
+
+impl Cell {
+    fn start(name: &str, robot_extra: &str) -> Self {
+        let sim = FrankaSim::start();
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free port")
+            .port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let bus = Bus::open(&ConnectArgs {
+            listen: vec![endpoint.clone()],
+            cell: name.into(),
+            ..Default::default()
+        })
+        .expect("the test's bus");
+        // This process is the cell's F/T sensor: its threads (zenoh's included, started above) run under
+        // SCHED_FIFO 60 too, or a loaded machine delays its samples by tens of milliseconds.
+        let raised = Command::new("chrt")
+            .args(["-a", "-f", "-p", "60", &std::process::id().to_string()])
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(raised, "chrt -a -f -p 60 on the test process failed");
+        let dir = tempfile::tempdir().expect("temp dir");
+        let robot = format!(
+            "backend = \"franka\"\n[franka]\nhost = \"{}\"\nrealtime = \"ignore\"\nwrench_source = \"none\"\n{robot_extra}",
+            sim.host()
+        );
+        std::fs::write(dir.path().join("robot.toml"), robot).expect("robot.toml");
+        std::fs::write(dir.path().join("sensing.toml"), SENSING).expect("sensing.toml");
+        std::fs::write(dir.path().join("endpoint"), &endpoint).expect("endpoint");
+        std::fs::write(dir.path().join("cell"), name).expect("cell");
+        let log = std::fs::File::create(dir.path().join("comanip.log")).expect("log");
+        let mut c = Command::new("chrt");
+        c.args(["-f", "70"])
+            .arg(std::env::current_exe().expect("this test binary"));
+        c.args(["child_cell", "--exact", "--nocapture", "--test-threads", "1"]);
+        c.env(CHILD_ENV, dir.path());
+        c.stdin(Stdio::null()).stdout(Stdio::null()).stderr(log);
+        let comanip = Proc(c.spawn().expect("spawn the cell"));
+        Self {
+            sim,
+            dir,
+            bus,
+            comanip: Some(comanip),
+        }
+    }
+
+    fn comanip_log(&self) -> String {
+        std::fs::read_to_string(self.dir.path().join("comanip.log")).unwrap_or_default()
+    }
+}
+
+/// What the stand-in F/T sensor saw: (robot time s, position) per state.
+type Track = Arc<Mutex<Vec<(f64, [f64; 3])>>>;
+
+/// Answers every `robot/state` with `ft/raw` = `push(t)` (base frame, N) in the sensor frame, and records the
+/// flange track. Returns the track and the newest state (for plan stamps).
+fn stand_in_sensor(
+    bus: &Bus,
+    push: impl Fn(f64) -> [f64; 3] + Send + Sync + 'static,
+) -> (Track, Arc<Mutex<Option<RobotState>>>, comanip_bus::Subscription) {
+    let track: Track = Arc::default();
+    let latest: Arc<Mutex<Option<RobotState>>> = Arc::default();
+    let ft = Mutex::new(bus.publisher(&streams::FT_RAW).expect("ft/raw publisher"));
+    let start = Mutex::new(None::<u64>);
+    let (t2, l2) = (Arc::clone(&track), Arc::clone(&latest));
+    let sub = bus
+        .subscribe(&streams::ROBOT_STATE, move |r| {
+            let s = r.message;
+            let ns = s.header.stamp.as_nanos();
+            let t0 = *start.lock().unwrap().get_or_insert(ns);
+            let t = (ns - t0) as f64 * 1e-9;
+            let f = rotate_back(s.pose.orientation.to_array(), push(t));
+            let msg = WrenchStamped {
+                header: Header::new(s.header.stamp, "franka_ee"),
+                wrench: Wrench {
+                    force: Vector3::from_array(f),
+                    torque: Vector3::default(),
+                },
+            };
+            let _ = ft.lock().unwrap().put(&msg);
+            t2.lock().unwrap().push((t, s.pose.position.to_array()));
+            *l2.lock().unwrap() = Some(s);
+        })
+        .expect("subscribe robot/state");
+    (track, latest, sub)
+}
+
+fn position_at(track: &[(f64, [f64; 3])], t: f64) -> [f64; 3] {
+    track
+        .iter()
+        .find(|(ts, _)| *ts >= t)
+        .map(|(_, p)| *p)
+        .unwrap_or_else(|| {
+            panic!(
+                "no state at {t} s (track ends at {:?})",
+                track.last().map(|s| s.0)
+            )
+        })
+}
+
+/// The robot service's report line (`robot report {json}`).
+fn report(log: &str) -> serde_json::Value {
+    let line = log
+        .lines()
+        .find_map(|l| l.strip_prefix("robot report "))
+        .unwrap_or_else(|| panic!("no robot report in the cell log:\n{log}"));
+    let v: serde_json::Value = serde_json::from_str(line).expect("report JSON");
+    v["franka"].clone()
+}
+
+/// A plan at `stamp` whose steps (10 ms) carry a 1 kg / 50 N s/m admittance and a force reference along x of
+/// `force(t)` at absolute robot time `t` (s since the first state, `t0_s` = the stamp's).
+fn plan(id: u64, stamp: Time, t0_s: f64, force: impl Fn(f64) -> f64) -> ImpedancePlan {
+    let steps = (0..20)
+        .map(|k| ImpedanceStep {
+            force_reference: Wrench {
+                force: Vector3::from_array([force(t0_s + k as f64 * 0.01), 0.0, 0.0]),
+                torque: Vector3::default(),
+            },
+            mass: [1.0, 1.0, 1.0, 0.5, 0.5, 0.5],
+            damping: [50.0, 50.0, 50.0, 10.0, 10.0, 10.0],
+        })
+        .collect();
+    ImpedancePlan {
+        header: Header::new(stamp, "base"),
+        plan_id: id,
+        step_dt: 0.01,
+        valid_for: 0.06,
+        steps,
+        ..ImpedancePlan::default()
+    }
+}
+
+const PUSH_N: f64 = 10.0;
+/// The driver's safe impedance (no plan): 600 N s/m, so a steady push moves the flange at f / D (eq. 4).
+const SAFE_DAMPING: f64 = 600.0;
+
+/// The scripted push along base x: tare at rest, +10 N, rest, -10 N, rest, every 14 s.
+fn push_script(t: f64) -> [f64; 3] {
+    let phase = t % 14.0;
+    // 16.5-19.0 s is the plan's (no push while it runs).
+    if (16.0..20.0).contains(&t) {
+        return [0.0; 3];
+    }
+    let f = if (2.0..6.0).contains(&phase) {
+        PUSH_N
+    } else if (8.0..12.0).contains(&phase) {
+        -PUSH_N
+    } else {
+        0.0
+    };
+    [f, 0.0, 0.0]
+}
+
+/// 60 s of the cell at 1 kHz: franka-sim reports no reflex and no lost cycle; the 10 N push moves the flange as
+/// the admittance predicts; a plan demanding a force-reference jump (20 N steps on a 1 kg / 50 N s/m admittance)
+/// is smoothed, never a reflex; loop timing printed.
+#[test]
+fn sixty_seconds_on_franka_sim_without_a_reflex_or_a_lost_cycle() {
+    let _one = SIM.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cell = Cell::start("franka60", "duration_s = 60.0\n");
+    let (track, latest, _sub) = stand_in_sensor(&cell.bus, push_script);
+    let mut plans = cell
+        .bus
+        .publisher(&streams::PLANNER_PLAN)
+        .expect("plan publisher");
+
+    // Plans from 16.5 s to 18.5 s: the gains ramp to 1 kg / 50 N s/m, then the force reference steps by 20 N
+    // at 17.0 s and back at 17.3 s, then to 0 at 17.6 s; after 18.5 s no plan: the driver falls back.
+    let started = Instant::now();
+    let mut id = 0;
+    let mut finished = false;
+    while started.elapsed() < Duration::from_secs(120) {
+        let state = latest.lock().unwrap().clone();
+        let t = track.lock().unwrap().last().map_or(0.0, |s| s.0);
+        if let Some(s) = state
+            && (16.5..18.5).contains(&t)
+        {
+            id += 1;
+            let step = |ts: f64| {
+                if (17.0..17.3).contains(&ts) {
+                    -20.0
+                } else if (17.3..17.6).contains(&ts) {
+                    20.0
+                } else {
+                    0.0
+                }
+            };
+            plans.put(&plan(id, s.header.stamp, t, step)).expect("put plan");
+        }
+        if let Some(Ok(Some(_))) = cell.comanip.as_mut().map(|p| p.0.try_wait()) {
+            finished = true;
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let log = cell.comanip_log();
+    assert!(
+        finished,
+        "the cell did not finish its 60 s run within 120 s:\n{log}"
+    );
+    let status = cell
+        .comanip
+        .take()
+        .map(|mut p| p.0.wait().expect("wait"))
+        .expect("status");
+    assert!(status.success(), "the cell failed ({status}):\n{log}");
+    let r = report(&log);
+    let sim_log = cell.sim.log_text();
+    println!(
+        "{}",
+        log.lines()
+            .filter(|l| l.starts_with("robot"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    println!(
+        "loop timing: state-to-command p50 {} us, p99 {} us, max {} us; {} late commands, {} missed cycles, {} \
+         cycles lost by franka-sim's count (lowest success rate {}), {} smoothed cycles, peak jerk {} m/s^3",
+        r["latency_p50_us"],
+        r["latency_p99_us"],
+        r["latency_max_us"],
+        r["late_commands"],
+        r["missed_cycles"],
+        r["lost_cycles"],
+        r["min_success_rate"],
+        r["smoothed_cycles"],
+        r["peak_jerk_m_s3"]
+    );
+
+    // franka-sim's own reports: no abort of any kind, nothing lost.
+    let aborts: Vec<&str> = sim_log
+        .lines()
+        .filter(|l| l.contains("aborting the motion"))
+        .collect();
+    assert!(aborts.is_empty(), "franka-sim aborted the motion: {aborts:?}");
+    assert!(
+        r["errors"].as_array().is_some_and(|e| e.is_empty()),
+        "errors: {}",
+        r["errors"]
+    );
+    assert_eq!(r["lost_cycles"], 0, "franka-sim counted lost cycles");
+    assert_eq!(r["min_success_rate"], 1.0);
+    assert!(
+        r["cycles"].as_u64().unwrap_or(0) >= 60_000,
+        "cycles: {}",
+        r["cycles"]
+    );
+    assert_eq!(r["finished_at_rest"], true);
+
+    // The push: from 3.5 s to 5.5 s the flange moves at f / D = 16.7 mm/s along x (the admittance's time
+    // constant M / D is 17 ms), so 33.3 mm; y and z stay.
+    let track = track.lock().unwrap().clone();
+    let (a, b) = (position_at(&track, 3.5), position_at(&track, 5.5));
+    let predicted = PUSH_N / SAFE_DAMPING * 2.0;
+    let moved = b[0] - a[0];
+    println!(
+        "push: the flange moved {:.2} mm along x in 2 s, the admittance predicts {:.2} mm",
+        moved * 1e3,
+        predicted * 1e3
+    );
+    assert!(
+        (moved - predicted).abs() <= 0.1 * predicted,
+        "moved {moved} m, predicted {predicted} m"
+    );
+    assert!(
+        (b[1] - a[1]).abs() < 0.002 && (b[2] - a[2]).abs() < 0.002,
+        "off-axis drift {a:?} -> {b:?}"
+    );
+
+    // The plan's jump: it moved the flange (so it ran), the smoothing acted, and no reflex (above).
+    let (p, q) = (position_at(&track, 16.9), position_at(&track, 17.3));
+    assert!(
+        q[0] - p[0] > 0.02,
+        "the plan's force-reference step moved the flange {} m",
+        q[0] - p[0]
+    );
+    assert!(
+        r["smoothed_cycles"].as_u64().unwrap_or(0) > 0,
+        "the jump was not smoothed"
+    );
+    assert!(
+        r["peak_jerk_m_s3"].as_f64().unwrap_or(f64::MAX) <= 1500.0 * 1.001,
+        "jerk {}",
+        r["peak_jerk_m_s3"]
+    );
+}
+
+/// The cell process killed (SIGKILL) while the arm moves: franka-sim ends the motion and the arm is at rest
+/// where it was, not wherever its last command pointed.
+#[test]
+fn killed_mid_motion_the_motion_is_aborted_and_the_arm_at_rest() {
+    let _one = SIM.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cell = Cell::start("frankakill", "");
+    // A steady push from 1 s: 16.7 mm/s along x.
+    let (track, _latest, sub) =
+        stand_in_sensor(
+            &cell.bus,
+            |t| if t >= 1.0 { [PUSH_N, 0.0, 0.0] } else { [0.0; 3] },
+        );
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while track.lock().unwrap().last().is_none_or(|s| s.0 < 3.0) {
+        assert!(
+            Instant::now() < deadline,
+            "no 3 s of robot state:\n{}",
+            cell.comanip_log()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let before = track.lock().unwrap().clone();
+    let (_, moving_from) = before.iter().find(|s| s.0 >= 2.0).copied().expect("state at 2 s");
+    let (_, last) = *before.last().expect("a state");
+    assert!(
+        last[0] - moving_from[0] > 0.005,
+        "the arm was moving when killed: {moving_from:?} -> {last:?}"
+    );
+    // SIGKILL, as a crash or `kill -9` would end it.
+    drop(cell.comanip.take());
+    drop(sub);
+    std::thread::sleep(Duration::from_secs(1));
+
+    let sim_log = cell.sim.log_text();
+    let ended: Vec<&str> = sim_log
+        .lines()
+        .filter(|l| l.contains("idle hold engaged") || l.contains("communication_constraints_violation"))
+        .collect();
+    println!("franka-sim: {ended:?}");
+    assert!(
+        !ended.is_empty(),
+        "franka-sim did not report the motion ended:\n{sim_log}"
+    );
+
+    let probe = comanip_robots::probe(&cell.sim.host(), 200).expect("probe franka-sim");
+    println!("after the kill: {probe:?}");
+    assert_ne!(probe.robot_mode, "Move", "the motion is over");
+    assert!(
+        probe.max_joint_speed_rad_s < 1e-3,
+        "the arm is at rest: {probe:?}"
+    );
+    let d: f64 = (0..3)
+        .map(|i| (probe.position[i] - last[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        d < 0.005,
+        "the arm stopped where it was ({last:?}), not elsewhere ({:?})",
+        probe.position
+    );
+    let _ = std::io::stdout().flush();
+}
