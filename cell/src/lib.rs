@@ -7,6 +7,10 @@
 //!   faults). The end-to-end tests use it on cells whose services run in separate processes.
 //! - [`teach`] and [`fit`]: the simulated person demonstrates each goal with the driver at a fixed low impedance;
 //!   the recordings become a GP [`comanip_models::ModelSet`].
+//! - [`experiment`]: `comanip experiment`, the paper's section 6 experiments as seeded trials of teach, fit and
+//!   run per planner configuration, with metrics, effects, figures and a report.
+//! - [`check`]: `comanip check faults`, the fault matrix: driver, sensing and the simulated robot in one
+//!   process, each fault injected in turn, detection, reaction time, force, speed and final mode against limits.
 //! - [`bundled_model`]: the model sets shipped for the bundled scenarios (made by `teach` + `fit`).
 //! - [`run_cell_bench`]: `comanip bench cell`, the running cell's sensor-to-command latency, loop period error
 //!   and MPC rate, with the services in their own processes.
@@ -14,6 +18,8 @@
 
 mod bench;
 mod cell;
+pub mod check;
+pub mod experiment;
 mod monitor;
 mod teach;
 

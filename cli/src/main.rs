@@ -31,6 +31,8 @@ enum Command {
     Services(cmd::services::Args),
     /// Run a benchmark and print a table, or one JSON object with --json.
     Bench(cmd::bench::Args),
+    /// Checks to run before a robot is put in the loop: `comanip check faults [--json]`, the fault matrix.
+    Check(cmd::check::Args),
     /// Run one service in this process until SIGINT/SIGTERM: `comanip run sim --config sim.toml`.
     Run(cmd::run::Args),
     /// Run the simulated robot, environment and person (the `sim` service with flags instead of a file).
@@ -41,6 +43,9 @@ enum Command {
     Teach(cmd::demo::TeachArgs),
     /// Fit the GP model set from recorded demonstrations.
     Fit(cmd::demo::FitArgs),
+    /// Run one of the paper's experiments (contact, rail, polishing, peg-in-hole): seeded trials of teach, fit
+    /// and run per condition, with a report, figures and the paper's effects checked.
+    Experiment(cmd::experiment::Args),
     /// Record the cell's streams into an MCAP file (ros2 profile).
     Record(cmd::record::Args),
     /// Publish a recording back onto the bus with its original timing.
@@ -75,6 +80,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Pub(args) => cmd::publish::run(&cli.connect, &args),
         Command::Services(args) => cmd::services::run(&cli.connect, &args),
         Command::Bench(args) => cmd::bench::run(&cli.connect, args),
+        Command::Check(args) => cmd::check::run(&args),
         Command::Run(args) => cmd::run::run(&cli.connect, &args),
         Command::Sim(args) => cmd::run::sim(&cli.connect, &args),
         Command::Record(args) => cmd::record::run(&cli.connect, &args),
@@ -86,5 +92,6 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo(args) => cmd::demo::demo(&cli.connect, &args),
         Command::Teach(args) => cmd::demo::teach_cmd(&cli.connect, &args),
         Command::Fit(args) => cmd::demo::fit_cmd(&args),
+        Command::Experiment(args) => cmd::experiment::run(&cli.connect, &args),
     }
 }

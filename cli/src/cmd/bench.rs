@@ -85,6 +85,29 @@ enum Which {
         /// Only the rows whose name contains this text (e.g. `baseline`, `all`).
         #[arg(long)]
         rows: Option<String>,
+        /// A shipped problem set instead of one problem: `hard` (mpc/README.md, "Hard problems": stiff hinges,
+        /// low GP noise, wide bounds, both schedules, H = 5 and 20), each problem at its own H and dt.
+        #[arg(long, value_parser = ["hard"], conflicts_with_all = ["problem", "write_problem"])]
+        problem_set: Option<String>,
+        /// Only the problems of the set whose description contains this text (e.g. `k126`, `held-h20`).
+        #[arg(long, requires = "problem_set")]
+        problem_filter: Option<String>,
+        /// Write the hard problem set as problem files into this directory and exit.
+        #[arg(long)]
+        write_problem_set: Option<std::path::PathBuf>,
+        /// Horizon of every row (default: the problem's own; the built-in one runs at 5 and 20).
+        #[arg(long)]
+        horizon: Option<usize>,
+        /// Step of every row, s (default: the problem's own; the built-in one runs at 0.045 and 0.02 s).
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Solve modes: both (default), `converge` or `rti`.
+        #[arg(long, value_parser = ["converge", "rti"])]
+        mode: Option<String>,
+        /// Also solve every N-th state of each row with the reference (exact Hessian, up to 100 iterations,
+        /// from the plan and from a cold start) and report the plans' objective against it; 0 = off.
+        #[arg(long, default_value_t = 0)]
+        reference_every: usize,
     },
     /// The running cell: sensor-to-command latency, driver period error and MPC plans per second, with the
     /// services in their own processes and the sim in real time, idle and with a busy CPU.
@@ -168,6 +191,13 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
             solves,
             hessian,
             rows,
+            problem_set,
+            problem_filter,
+            write_problem_set,
+            horizon,
+            dt,
+            mode,
+            reference_every,
         } => {
             if let Some(path) = write_problem {
                 let p = comanip_mpc::builtin_problem(5, 0.045, true)?;
@@ -175,7 +205,47 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
                 eprintln!("wrote {}", path.display());
                 return Ok(());
             }
+            if let Some(dir) = write_problem_set {
+                std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+                for p in comanip_mpc::hard_problems()? {
+                    let name = p.description.split(':').next().unwrap_or("problem");
+                    let path = dir.join(format!("{name}.json"));
+                    comanip_mpc::write_problem(&path, &p)?;
+                    eprintln!("wrote {}", path.display());
+                }
+                return Ok(());
+            }
+            if let Some(h) = horizon
+                && !(1..=100).contains(&h)
+            {
+                bail!("--horizon {h}: expected 1..=100 steps");
+            }
+            if let Some(d) = dt
+                && !(d > 0.0 && d <= 1.0)
+            {
+                bail!("--dt {d}: expected (0, 1] s");
+            }
             let problem = problem.map(|p| comanip_mpc::read_problem(&p)).transpose()?;
+            let problems = match problem_set.as_deref() {
+                Some(_) => comanip_mpc::hard_problems()?
+                    .into_iter()
+                    .filter(|p| {
+                        problem_filter
+                            .as_deref()
+                            .is_none_or(|f| p.description.contains(f))
+                    })
+                    .collect(),
+                None => Vec::new(),
+            };
+            if problem_set.is_some() && problems.is_empty() {
+                bail!("--problem-filter matches no problem of the set");
+            }
+            use comanip_mpc::SolveMode;
+            let modes = match mode.as_deref() {
+                Some("converge") => vec![SolveMode::Converge],
+                Some(_) => vec![SolveMode::RealTimeIteration],
+                None => vec![SolveMode::Converge, SolveMode::RealTimeIteration],
+            };
             use comanip_mpc::HessianKind;
             let hessians = match hessian {
                 HessianArg::GaussNewton => vec![HessianKind::GaussNewton],
@@ -184,9 +254,14 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
             };
             let settings = comanip_mpc::PlannerBenchSettings {
                 problem,
+                problems,
                 solves,
                 hessians,
                 row_filter: rows,
+                horizon,
+                dt,
+                modes,
+                reference_every,
                 ..Default::default()
             };
             print_report(&comanip_mpc::run_planner_benchmark(&settings)?, args.json)

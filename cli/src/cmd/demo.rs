@@ -18,6 +18,10 @@ pub struct DemoArgs {
     /// A GP model set (from `comanip fit`); default: the one bundled for the scenario.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// A planner configuration (the planner service's TOML, e.g. `experiments/contact/well-damped.toml`);
+    /// default: the planner's defaults (the baseline). Its `model` key is replaced by the demo's model.
+    #[arg(long)]
+    planner_config: Option<PathBuf>,
     /// Simulated seconds (default: the scenario's duration).
     #[arg(long)]
     duration: Option<f64>,
@@ -150,6 +154,11 @@ pub fn demo(connect: &ConnectArgs, args: &DemoArgs) -> Result<()> {
     };
     let mut options = cell_options(&args.scenario, &model, args.realtime, args.duration);
     options.sim.max_speed = Some(args.max_speed);
+    if let Some(path) = &args.planner_config {
+        let mut planner = comanip_planner::Config::load(path)?;
+        planner.model = model.clone();
+        options.planner = Some(planner);
+    }
     if !args.no_record {
         let name = Path::new(&args.scenario)
             .file_stem()
@@ -160,10 +169,13 @@ pub fn demo(connect: &ConnectArgs, args: &DemoArgs) -> Result<()> {
     options.sim.validate()?;
     let bus = Bus::open(connect).context("opening the bus")?;
     eprintln!(
-        "comanip demo: scenario `{}`, {}, model {}, cell `{}`",
+        "comanip demo: scenario `{}`, {}, model {}, planner {}, cell `{}`",
         args.scenario,
         if args.realtime { "real time" } else { "lockstep" },
         model.display(),
+        args.planner_config
+            .as_ref()
+            .map_or("defaults".to_owned(), |p| p.display().to_string()),
         bus.cell()
     );
     let quiet = args.quiet;

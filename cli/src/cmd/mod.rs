@@ -1,9 +1,11 @@
 //! One module per subcommand; each only turns arguments into library calls.
 
 pub mod bench;
+pub mod check;
 pub mod dashboard;
 pub mod demo;
 pub mod echo;
+pub mod experiment;
 pub mod info;
 pub mod mcap;
 pub mod plot;

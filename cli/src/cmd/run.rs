@@ -13,6 +13,9 @@ use comanip_bus::{Bus, ConnectArgs, Shutdown};
 pub enum Service {
     /// The simulated robot, environment and person.
     Sim,
+    /// The robot backend of `robot.toml` (`backend = "sim" | "franka"`); `recover` on stdin asks a stopped Franka
+    /// for error recovery.
+    Robot,
     /// F/T taring, gravity compensation, filtering, control frame.
     Sensing,
     /// Belief over the human's goals.
@@ -109,6 +112,13 @@ pub fn shutdown_on_signals() -> Result<Shutdown> {
 
 pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
     let plan = args.plan()?;
+    // Named together, the planner's bounds must lie within the driver's envelope.
+    let config_of = |which: Service| plan.iter().find(|(s, _)| *s == which).map(|(_, c)| c);
+    if let (Some(p), Some(d)) = (config_of(Service::Planner), config_of(Service::Driver)) {
+        let planner = load(p, comanip_planner::Config::load)?;
+        let driver = load(d, comanip_driver::Config::load)?;
+        planner.check_driver(&driver)?;
+    }
     let shutdown = shutdown_on_signals()?;
     let bus = Bus::open(connect).context("opening the bus")?;
     if let [(service, config)] = plan.as_slice() {
@@ -158,6 +168,13 @@ fn run_one(bus: &Bus, service: Service, config: &Option<PathBuf>, shutdown: &Shu
             let config = load(config, comanip_sim_node::Config::load)?;
             sim_report(comanip_sim_node::run(bus, &config, shutdown)?)?
         }
+        Service::Robot => {
+            let config = load(config, comanip_robots::Config::load)?;
+            let operator = operator_on_stdin();
+            let report = comanip_robots::run(bus, &config, shutdown, &operator)?;
+            eprintln!("{}", comanip_robots::summary(&report));
+            eprintln!("robot report {}", serde_json::to_string(&report)?);
+        }
         Service::Sensing => {
             comanip_sensing::run(bus, &load(config, comanip_sensing::Config::load)?, shutdown)?
         }
@@ -177,6 +194,27 @@ fn run_one(bus: &Bus, service: Service, config: &Option<PathBuf>, shutdown: &Shu
         }
     }
     Ok(())
+}
+
+/// Operator requests for the robot service from this process's standard input: a line `recover` asks for error
+/// recovery (the robot service logs it and acts only while an error has stopped the arm).
+fn operator_on_stdin() -> std::sync::Arc<comanip_robots::Operator> {
+    let operator = std::sync::Arc::new(comanip_robots::Operator::new());
+    let o = std::sync::Arc::clone(&operator);
+    // Detached: it ends with the process (a read on stdin cannot be interrupted).
+    let _ = std::thread::Builder::new()
+        .name("robot-operator".into())
+        .spawn(move || {
+            for line in std::io::stdin().lines() {
+                match line.as_deref().map(str::trim) {
+                    Ok("recover") => o.request_recovery(),
+                    Ok("") => {}
+                    Ok(other) => eprintln!("robot: unknown operator request `{other}` (known: recover)"),
+                    Err(_) => break,
+                }
+            }
+        });
+    operator
 }
 
 /// The config at `path`, or the service's defaults without one.
