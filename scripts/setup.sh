@@ -14,6 +14,9 @@ pkg-config --exists bullet-float64 2>/dev/null || need_apt+=(libbullet-dev)
 # here (scripts/test.sh stops when it is missing unless COMANIP_SKIP_DEPLOY=1).
 command -v debootstrap >/dev/null 2>&1 || [ -x /usr/sbin/debootstrap ] || need_apt+=(debootstrap)
 command -v openssl >/dev/null 2>&1 || need_apt+=(openssl)
+# tc (netem delay and loss on the stack's links) and nsenter (to reach a container's interfaces from the host).
+{ command -v tc >/dev/null 2>&1 || [ -x /usr/sbin/tc ] || [ -x /sbin/tc ]; } || need_apt+=(iproute2)
+command -v nsenter >/dev/null 2>&1 || need_apt+=(util-linux)
 if command -v docker >/dev/null 2>&1 && ! command -v docker-compose >/dev/null 2>&1; then
     need_apt+=(docker-compose)
 fi

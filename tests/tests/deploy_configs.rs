@@ -89,3 +89,20 @@ fn every_service_config_of_the_stack_validates() {
     }
     assert!(checked.len() >= 8, "only {checked:?} checked");
 }
+
+/// The stack's planner plans only what the stack's driver accepts unclipped: its bounds (mass, damping, force
+/// reference, validity, steps, lookahead) lie within the driver's envelope, checked by the same function
+/// `comanip run planner driver` and the demo call.
+#[test]
+fn the_stack_planner_lies_within_the_stack_driver_envelope() {
+    let planner = comanip_planner::Config::load(&repo().join("deploy/config/planner.toml")).expect("planner.toml");
+    let driver = comanip_driver::Config::load(&repo().join("deploy/config/driver.toml")).expect("driver.toml");
+    planner
+        .check_driver(&driver)
+        .unwrap_or_else(|e| panic!("deploy/config: {e}"));
+    // The check can fail: a driver whose mass bounds exclude the planner's is refused, naming the keys.
+    let mut narrow = driver.clone();
+    narrow.bounds.mass_kg = [planner.mpc.bounds.mass_min + 1.0, 50.0];
+    let e = planner.check_driver(&narrow).expect_err("narrow envelope");
+    assert_eq!(e.driver_key, "bounds.mass_kg");
+}
