@@ -95,8 +95,10 @@ fn every_service_config_of_the_stack_validates() {
 /// `comanip run planner driver` and the demo call.
 #[test]
 fn the_stack_planner_lies_within_the_stack_driver_envelope() {
-    let planner = comanip_planner::Config::load(&repo().join("deploy/config/planner.toml")).expect("planner.toml");
-    let driver = comanip_driver::Config::load(&repo().join("deploy/config/driver.toml")).expect("driver.toml");
+    let planner =
+        comanip_planner::Config::load(&repo().join("deploy/config/planner.toml")).expect("planner.toml");
+    let driver =
+        comanip_driver::Config::load(&repo().join("deploy/config/driver.toml")).expect("driver.toml");
     planner
         .check_driver(&driver)
         .unwrap_or_else(|e| panic!("deploy/config: {e}"));
