@@ -340,7 +340,8 @@ impl Rig {
         // No person: the faults bring the forces.
         scenario.person.max_force_n = 0.0;
         scenario.person.noise_n = 0.0;
-        scenario.duration_s = 1e4;
+        // The longest a scenario may run: the matrix's faults end long before.
+        scenario.duration_s = 3600.0;
         let sim = Sim::new(scenario).map_err(|e| CheckError::Scenario(e.to_string()))?;
         let command = sim.initial_command();
         Ok(Self {

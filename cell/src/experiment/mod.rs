@@ -872,6 +872,7 @@ mod tests {
                     "_hz",
                     "_kg",
                     "_ns_per_m",
+                    "_nm",
                     "_m",
                     "_m_s",
                     "_share",

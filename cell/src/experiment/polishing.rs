@@ -141,7 +141,7 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
                 compute: joint_torque_rms,
             },
             Metric {
-                key: "path_progress",
+                key: "path_progress_share",
                 description: "share of the path's length the tool covered by the end",
                 aggregate: Aggregate::MeanSd,
                 compute: path_progress,

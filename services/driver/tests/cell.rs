@@ -257,6 +257,9 @@ fn fast_status() -> comanip_driver::Config {
     config.timing.status_rate_hz = 1000.0;
     // The harness thread shares 2 cores with two nodes and zenoh: do not stop on a scheduling hiccup.
     config.timing.state_timeout_s = 0.5;
+    // The lockstep harness may run slower than real time here: plans expire by their validity on the robot
+    // clock in these tests, not by the wall-clock watchdog (its own test is in tests/safety.rs).
+    config.timing.plan_silent_s = 10.0;
     config
 }
 
