@@ -3,7 +3,7 @@
 //! Round trips run between two processes: this one pings on `comanip/<cell>/bench/ping`, a second process
 //! ([`serve_pong`]) publishes every ping back on `comanip/<cell>/bench/pong` from its subscriber callback. The
 //! command line starts the second process and, for the "busy" figures, low-priority CPU burners that keep both
-//! cores from idling (on these VMs an idle core's wake-up adds about 100 us; REFERENCE section 6).
+//! cores from idling (on a small VM an idle core's wake-up adds to every round trip).
 //!
 //! How a round trip is timed ([`Wait`]): the clock starts before the ping's `put` and, for the reported
 //! figures ([`Wait::Block`]), stops at the first instruction of the pong's subscriber callback (zenoh's

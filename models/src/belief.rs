@@ -5,8 +5,8 @@
 //! drops the exponent -1/2 and the minus sign). `S_n` is the model's posterior variance plus the measurement noise
 //! variance (the GP variance of eq. 2 excludes observation noise). The update runs in log space; after each update
 //! every log-belief is floored at `floor` below the largest one, so a mode that was ruled out can win again when
-//! the person changes their mind; then the belief is normalised. Forces below a minimum norm (3 N, REFERENCE
-//! section 1) carry no intent and are skipped.
+//! the person changes their mind; then the belief is normalised. Forces below a minimum norm (3 N, the
+//! authors' threshold) carry no intent and are skipped.
 // Index loops mirror the matrix formulas of the paper; iterator chains would hide them.
 #![allow(clippy::needless_range_loop)]
 use crate::force_model::ForcePrediction;

@@ -5,7 +5,7 @@
 //! to the environment/human. A positive `f^r_i` therefore pushes the tool towards negative `x_i` when no external
 //! force acts, and the admittance settles where the external force equals the reference.
 //!
-//! # Integrator (eq. 5, with the errata of REFERENCE section 2)
+//! # Integrator (eq. 5, as the authors' code has it)
 //! Damping is integrated implicitly, then the position with the new velocity:
 //!
 //! ```text

@@ -88,7 +88,7 @@ pub enum HessianKind {
     Exact,
 }
 
-/// Bounds and rate limits on the decision variables (REFERENCE section 1).
+/// Bounds and rate limits on the decision variables (defaults after the authors' published configuration).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Bounds {

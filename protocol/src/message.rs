@@ -36,7 +36,7 @@ pub trait Message:
         format!("{pkg}::msg::dds_::{ty}_")
     }
 
-    /// The schema in the `ros2msg` format (REFERENCE section 5): see [`schema_text`].
+    /// The schema in the `ros2msg` format (MCAP's ros2msg encoding): see [`schema_text`].
     fn schema_text() -> String {
         schema_text(Self::DEF)
     }

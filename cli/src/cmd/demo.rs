@@ -216,7 +216,7 @@ pub fn teach_cmd(connect: &ConnectArgs, args: &TeachArgs) -> Result<()> {
     };
     let scenario = config.load_scenario()?;
     let mut base = cell_options(&args.scenario, Path::new("unused.json"), false, None);
-    // Teaching by hand: a fixed low impedance (REFERENCE: the authors' low-impedance floor is 5 kg, 500 N s/m).
+    // Teaching by hand: a fixed low impedance (the authors' low-impedance floor is 5 kg, 500 N s/m).
     base.driver.safe.mass_kg = 5.0;
     base.driver.safe.damping_ns_per_m = 300.0;
     let bus = Bus::open(connect).context("opening the bus")?;

@@ -130,7 +130,7 @@ pub enum MeanSpec {
 /// Weak log-normal priors on the kernel hyperparameters: `-log p = 1/2 ((ln theta - ln median) / log_std)^2`.
 ///
 /// The paper notes the fits need regularising; the medians default to the authors' typical fits
-/// (REFERENCE.md section 1).
+/// in their published configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Priors {
     /// Median length scale per input dimension (m, rad). Default 0.1 each.

@@ -21,7 +21,7 @@ pub struct Hyperparameters {
 }
 
 impl Hyperparameters {
-    /// The authors' typical fit (REFERENCE.md section 1): length 0.1 m, signal variance 1 N^2, noise 13 N^2.
+    /// The authors' typical fit: length 0.1 m, signal variance 1 N^2, noise 13 N^2.
     pub fn typical(input_dim: usize) -> Self {
         Self {
             length_scales: vec![0.1; input_dim],

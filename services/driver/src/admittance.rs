@@ -14,7 +14,7 @@ use crate::config::Integrator;
 ///
 /// Backward Euler, `m (v+ - v)/dt + d v+ = f - f_r`, gives `v+ = (m v + dt (f - f_r)) / (m + dt d)`: stable for
 /// every positive `m`, `d`, `dt` and exact in steady state. [`Integrator::Authors`] is eq. 5 as the authors
-/// implement it (REFERENCE section 1), kept so the driver can render exactly what the planner predicted with.
+/// implement it in their published code, kept so the driver can render exactly what the planner predicted with.
 pub fn admittance_velocity(integrator: Integrator, m: f64, d: f64, v: f64, net_force: f64, dt: f64) -> f64 {
     match integrator {
         Integrator::BackwardEuler => (m * v + dt * net_force) / (m + dt * d),

@@ -50,7 +50,7 @@ pub enum Integrator {
     /// Backward Euler on the velocity: `v+ = (M v + dt (f - f_r)) / (M + dt D)`; the steady-state velocity is
     /// exactly `(f - f_r) / D`.
     BackwardEuler,
-    /// The authors' form (eq. 5, REFERENCE section 1): `v+ = M/(M + dt D) v + dt/M (f - f_r)`; its steady state
+    /// The authors' form (eq. 5 as their code has it): `v+ = M/(M + dt D) v + dt/M (f - f_r)`; its steady state
     /// is `(f - f_r)/D * (1 + dt D/M)`, 6 % fast at 1 kHz with 10 kg and 600 Ns/m.
     Authors,
 }

@@ -39,7 +39,7 @@ pub struct Config {
     /// Publication rate, Hz: robot states are decimated by their stamps to this rate. Default 100, in
     /// (0, 1000].
     pub rate_hz: f64,
-    /// The person's shoulder in the robot base frame, m (REFERENCE section 1: about [1.2-1.8, 0-0.3, 0.5]).
+    /// The person's shoulder in the robot base frame, m (the authors' setups: about [1.2-1.8, 0-0.3, 0.5]).
     /// Default [1.5, 0.15, 0.5]; each in [-10, 10].
     pub shoulder: [f64; 3],
     /// Upper arm length `l1`, m. Default 0.45, in [0.1, 1].

@@ -38,7 +38,7 @@ pub struct Config {
     /// The GP model file (JSON written by `ModelSet::save`), one model per mode. Default `models/default.json`,
     /// relative to the working directory. Must not be empty.
     pub model: PathBuf,
-    /// Minimum norm of the linear force for a belief update, N (REFERENCE section 1: forces below this carry no
+    /// Minimum norm of the linear force for a belief update, N (the authors' threshold: forces below this carry no
     /// intent). Default 3, in [0, 100].
     pub min_force_n: f64,
     /// Floor of each log-belief below the largest one (natural log), so a ruled-out goal can be chosen again.

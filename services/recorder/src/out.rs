@@ -16,7 +16,7 @@ use crate::rosbag2::{self, TopicCount};
 use crate::stamp::header_stamp_ns;
 use crate::{Config, Error};
 
-/// Profile, message and schema encodings of the files comanip writes (REFERENCE section 5).
+/// Profile, message and schema encodings of the files comanip writes (MCAP's ros2 profile).
 pub const PROFILE: &str = "ros2";
 /// Message encoding of every channel.
 pub const MESSAGE_ENCODING: &str = "cdr";

@@ -1,4 +1,4 @@
-//! The rosbag2 metadata record (REFERENCE section 5): `rosbag2` / `serialized_metadata`, the YAML that
+//! The rosbag2 metadata record (as rosbag2 writes it): `rosbag2` / `serialized_metadata`, the YAML that
 //! `ros2 bag info` prints and `ros2 bag play` reads, listing every topic with its type and message count.
 
 use std::fmt::Write as _;
