@@ -383,8 +383,11 @@ pub struct Definition {
     pub notes: Vec<String>,
 }
 
+/// Builds one experiment's definition.
+pub type DefinitionFn = fn() -> Result<Definition, ExperimentError>;
+
 /// Every experiment, by name.
-pub fn definitions() -> Vec<(&'static str, fn() -> Result<Definition, ExperimentError>)> {
+pub fn definitions() -> Vec<(&'static str, DefinitionFn)> {
     vec![
         ("contact", contact::definition),
         ("rail", rail::definition),
