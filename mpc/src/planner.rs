@@ -924,7 +924,12 @@ impl Planner {
         // Input cost.
         for k in 0..h {
             for i in 0..n {
-                e.objective += w.force_reference[i] * z[k * n + i].powi(2);
+                let fr = z[k * n + i];
+                e.objective += w.force_reference[i] * fr * fr;
+                let wt = w.force_reference_target_weight[i];
+                if wt > 0.0 {
+                    e.objective += wt * (fr - w.force_reference_target_n[i]).powi(2);
+                }
             }
         }
         for sgm in 0..self.segs {
@@ -1325,6 +1330,12 @@ impl Planner {
                 let j = k * n + i;
                 qp.p[j * ld + j] += 2.0 * w.force_reference[i];
                 qp.q[j] += 2.0 * w.force_reference[i] * self.z[j];
+                // The force-reference target cost (section 6.2), also an exact quadratic.
+                let wt = w.force_reference_target_weight[i];
+                if wt > 0.0 {
+                    qp.p[j * ld + j] += 2.0 * wt;
+                    qp.q[j] += 2.0 * wt * (self.z[j] - w.force_reference_target_n[i]);
+                }
             }
         }
         for sgm in 0..self.segs {

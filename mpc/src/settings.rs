@@ -194,6 +194,14 @@ pub struct CostWeights {
     pub joint_torque: JointTorqueCost,
     /// Input weight on the force reference per axis (1/N^2). Default 1e-3.
     pub force_reference: Vec<f64>,
+    /// Target of the force-reference target cost per axis (N):
+    /// `sum_k sum_i force_reference_target_weight[i] (f_r,i[k] - force_reference_target_n[i])^2`, the cost the
+    /// paper adds on the rail, `||15 - f_2^r||` (Haninger, Hegeler, Peternel 2023, section 6.2). Sign as eq. 4
+    /// (`M a + D v = f - f_r`): a positive `f_r,i` presses the tool towards negative `x_i`, so a target
+    /// `[0, 0, 15]` pushes the tool down (-z) into a surface below it with 15 N. Default [0, 0, 0].
+    pub force_reference_target_n: Vec<f64>,
+    /// Weight of the force-reference target cost per axis (1/N^2), `>= 0`. Default [0, 0, 0] (off).
+    pub force_reference_target_weight: Vec<f64>,
     /// Input weight on each mass change (1/kg^2). Default 0.1.
     pub mass_change: f64,
     /// Input weight on each damping change (1/(Ns/m)^2). Default 1e-6.
@@ -213,6 +221,8 @@ impl Default for CostWeights {
             force_variance: vec![0.0; 3],
             joint_torque: JointTorqueCost::default(),
             force_reference: vec![1e-3; 3],
+            force_reference_target_n: vec![0.0; 3],
+            force_reference_target_weight: vec![0.0; 3],
             mass_change: 0.1,
             damping_change: 1e-6,
             disturbance: DisturbanceCost::default(),
@@ -487,6 +497,18 @@ impl PlannerSettings {
         c.axes("costs.force_mean", &w.force_mean, nn, ">= 0")?;
         c.axes("costs.force_variance", &w.force_variance, nn, ">= 0")?;
         c.axes("costs.force_reference", &w.force_reference, nn, ">= 0")?;
+        c.axes(
+            "costs.force_reference_target_n",
+            &w.force_reference_target_n,
+            |_| true,
+            "finite N",
+        )?;
+        c.axes(
+            "costs.force_reference_target_weight",
+            &w.force_reference_target_weight,
+            nn,
+            ">= 0 1/N^2, finite",
+        )?;
         c.nonneg("costs.mass_change", w.mass_change)?;
         c.nonneg("costs.damping_change", w.damping_change)?;
         for (i, &q) in w.joint_torque.weights.iter().enumerate() {

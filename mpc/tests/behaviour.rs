@@ -257,3 +257,98 @@ fn two_modes_plan_towards_the_believed_goal() {
     );
     assert!(out[0].1 > 0.0 && out[1].2 < 0.0);
 }
+
+/// (vi) Rail (section 6.2): the force-reference target cost `w (f_r - target)^2` draws the planned force
+/// reference towards its target, a positive `f_r,z` moves a free tool down (-z, eq. 4) and presses a resting
+/// tool into the surface below it with about the target force, and a zero weight changes nothing.
+#[test]
+fn force_reference_target_draws_the_reference_and_pushes_down() {
+    let free = || {
+        let mut m = AnalyticModel::free("free", 3);
+        m.variance = vec![0.5; 3];
+        PlannerModel::Analytic(vec![m])
+    };
+    let rail = || {
+        let mut m = AnalyticModel::free("rail", 3);
+        m.variance = vec![0.5; 3];
+        m.contact[2] = Some(comanip_mpc::AnalyticContact {
+            surface: -0.30,
+            stiffness: 5e4,
+            side: 1.0,
+            sharpness: 5e3,
+        });
+        PlannerModel::Analytic(vec![m])
+    };
+    let run = |model: PlannerModel, weight: f64, target: f64, z0: f64| -> Plan {
+        let mut s = PlannerSettings::default();
+        s.costs.force_reference_target_n = vec![0.0, 0.0, target];
+        s.costs.force_reference_target_weight = vec![0.0, 0.0, weight];
+        let mut p = Planner::new(model, s).expect("planner");
+        settle(&mut p, [0.45, 0.0, z0], [0.0; 3], &[1.0], 10.0, 800.0, 10)
+    };
+    let mean_fz =
+        |p: &Plan| (0..p.horizon).map(|k| p.force_reference_at(k)[2]).sum::<f64>() / p.horizon as f64;
+    let end_z = |p: &Plan| p.predicted_state(0, p.horizon).pose[2];
+
+    // Zero weight: the same plan as without the setting, whatever the target.
+    let base = run(free(), 0.0, 0.0, -0.25);
+    let zero = run(free(), 0.0, 15.0, -0.25);
+    assert_eq!(base.force_reference, zero.force_reference);
+    assert_eq!(base.objective, zero.objective);
+    assert!(
+        mean_fz(&base).abs() < 1e-6,
+        "f_r,z without target {}",
+        mean_fz(&base)
+    );
+
+    // Free space: the reference moves towards +15 N, more with a larger weight, and the tool moves down.
+    let weak = run(free(), 1e-3, 15.0, -0.25);
+    let strong = run(free(), 1e-1, 15.0, -0.25);
+    println!(
+        "free: f_r,z {:.3} / {:.3} / {:.3} N, end z {:.5} / {:.5} / {:.5} m",
+        mean_fz(&base),
+        mean_fz(&weak),
+        mean_fz(&strong),
+        end_z(&base),
+        end_z(&weak),
+        end_z(&strong)
+    );
+    assert_eq!(strong.status, SolveStatus::Converged);
+    assert!(mean_fz(&weak) > 0.5, "weak {}", mean_fz(&weak));
+    assert!(mean_fz(&strong) > mean_fz(&weak) + 0.5);
+    assert!(mean_fz(&strong) <= 15.0 + 1e-9);
+    assert!(
+        end_z(&strong) < end_z(&base) - 1e-4,
+        "a positive f_r,z moves the tool down"
+    );
+    for k in 0..strong.horizon {
+        assert!(strong.force_reference_at(k)[0].abs() < 1e-6 && strong.force_reference_at(k)[1].abs() < 1e-6);
+    }
+
+    // Resting on the rail: the reference presses with close to the target, no motion to pay for.
+    let on_rail = run(rail(), 1e-1, 15.0, -0.3003);
+    println!("rail: f_r,z {:.3} N", mean_fz(&on_rail));
+    assert!(
+        mean_fz(&on_rail) > 10.0,
+        "on the rail f_r,z {}",
+        mean_fz(&on_rail)
+    );
+
+    // Validation names the key and the range.
+    let refused = |edit: fn(&mut PlannerSettings), key: &str, range: &str| {
+        let mut s = PlannerSettings::default();
+        edit(&mut s);
+        let e = Planner::new(free(), s).err().expect("refused").to_string();
+        assert!(e.contains(key) && e.contains(range), "{e}");
+    };
+    refused(
+        |s| s.costs.force_reference_target_weight = vec![0.0, -1.0, 0.0],
+        "costs.force_reference_target_weight[1]",
+        ">= 0",
+    );
+    refused(
+        |s| s.costs.force_reference_target_n = vec![0.0, 0.0, f64::NAN],
+        "costs.force_reference_target_n[2]",
+        "finite",
+    );
+}

@@ -319,6 +319,8 @@ fn six_dof_problem_solves_and_converges() {
         &mut s.costs.force_mean,
         &mut s.costs.force_variance,
         &mut s.costs.force_reference,
+        &mut s.costs.force_reference_target_n,
+        &mut s.costs.force_reference_target_weight,
         &mut s.costs.disturbance.weight,
         &mut s.chance.bound,
     ] {
@@ -350,4 +352,51 @@ fn six_dof_problem_solves_and_converges() {
             .zip([20.0, 20.0, 20.0, 6.0, 6.0, 6.0])
             .all(|(f, b)| f.abs() <= b + 1e-9)
     );
+}
+
+/// `predictive_variance = true` reaches the GP model the planner plans on: with the impedance held fixed (zero
+/// rate limits), the first predicted step's velocity variance is `b^2 Sigma_f(x_0)` (eq. 8 from a deterministic
+/// start), so it is larger by exactly the ratio of the predictive (`sn2 + sf2 - k K^-1 k`) to the latent
+/// variance at the start, on every axis.
+#[test]
+fn predictive_variance_reaches_the_planned_model() {
+    let set = comanip_mpc::builtin_gp_models().expect("fit");
+    let x0 = [0.46, 0.004, -0.30];
+    let first_step_variance = |predictive: bool| -> [f64; 3] {
+        let mut s = PlannerSettings {
+            predictive_variance: predictive,
+            ..PlannerSettings::default()
+        };
+        s.bounds.mass_rate = 0.0;
+        s.bounds.damping_rate = 0.0;
+        let mut p = Planner::new(PlannerModel::Gp(set.clone()), s).expect("planner");
+        let plan = solve(&mut p, x0, DOWN, 10.0, 800.0);
+        let st = plan.predicted_state(0, 1);
+        [0, 1, 2].map(|i| st.covariance[i].vel)
+    };
+    let (latent, predictive) = (first_step_variance(false), first_step_variance(true));
+    let model_variance = |on: bool| -> [f64; 3] {
+        let mut out = ForcePrediction::zeros(3, 3);
+        set.with_predictive_variance(on).modes()[0].predict_into(&x0, &mut out);
+        [out.variance[0], out.variance[1], out.variance[2]]
+    };
+    let (v_lat, v_pred) = (model_variance(false), model_variance(true));
+    for i in 0..3 {
+        let noise = set.modes()[0].dims()[i].hyperparameters().noise_variance;
+        assert!(
+            (v_pred[i] - v_lat[i] - noise).abs() < 1e-9 * v_pred[i],
+            "axis {i}"
+        );
+        let want = v_pred[i] / v_lat[i];
+        let got = predictive[i] / latent[i];
+        println!(
+            "axis {i}: velocity variance {:.4e} -> {:.4e} (x{got:.3}, model x{want:.3})",
+            latent[i], predictive[i]
+        );
+        assert!(want > 1.01, "the noise variance matters on axis {i}: x{want}");
+        assert!(
+            (got / want - 1.0).abs() < 1e-6,
+            "axis {i}: planner x{got}, model x{want}"
+        );
+    }
 }
