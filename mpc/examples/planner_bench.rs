@@ -1,7 +1,7 @@
 //! Runs the planner benchmark: `cargo run --release -p comanip-mpc --example planner_bench [-- --json]
 //! [--analytic] [--clarabel] [--solves N] [--problem FILE] [--write-problem FILE] [--horizon H --dt S]
 //! [--mode converge|rti] [--row SUBSTRING] [--hinge-smoothing M] [--problem-set hard] [--problem-filter TEXT]
-//! [--reference-every N] [--write-problem-set DIR]`.
+//! [--reference-every N] [--kink-width M] [--max-iterations N] [--write-problem-set DIR]`.
 use comanip_mpc::{PlannerBenchSettings, QpBackend, SolveMode, builtin_problem, run_planner_benchmark};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -57,6 +57,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Some(dt) = arg("--dt") {
         settings.dt = Some(dt.parse()?);
+    }
+    if let Some(w) = arg("--kink-width") {
+        settings.kink_width = Some(w.parse()?);
+    }
+    if let Some(it) = arg("--max-iterations") {
+        settings.max_iterations = Some(it.parse()?);
     }
     if let Some(r) = arg("--reference-every") {
         settings.reference_every = r.parse()?;

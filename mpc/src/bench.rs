@@ -41,6 +41,11 @@ pub struct PlannerBenchSettings {
     /// Regenerate the built-in replay at each configuration's step even with a `problem` given (for a
     /// built-in problem with changed settings). Default false.
     pub regenerate_replay: bool,
+    /// Overrides `solver.kink_width` of every row's planner (m; the reference always plans on the problem's
+    /// own hinge, without it). Default `None` (the problem's).
+    pub kink_width: Option<f64>,
+    /// Overrides `solver.max_iterations` of every row's planner. Default `None` (the problem's).
+    pub max_iterations: Option<usize>,
 }
 
 impl Default for PlannerBenchSettings {
@@ -57,6 +62,8 @@ impl Default for PlannerBenchSettings {
             horizon: None,
             dt: None,
             reference_every: 0,
+            kink_width: None,
+            max_iterations: None,
         }
     }
 }
@@ -235,6 +242,8 @@ fn replay_row(
         r.solver.mode = SolveMode::Converge;
         r.solver.hessian = HessianKind::Exact;
         r.solver.max_iterations = 100;
+        // The problem's own hinge: no kink smoothing beyond the problem's `hinge_smoothing`.
+        r.solver.kink_width = 0.0;
         Some(Planner::new(model.clone(), r)?)
     } else {
         None
@@ -369,6 +378,12 @@ pub fn run_planner_benchmark(settings: &PlannerBenchSettings) -> Result<PlannerB
                     s.solver.mode = mode;
                     s.solver.hessian = hessian;
                     let modes = apply(&mut s).min(full_model.modes());
+                    if let Some(w) = settings.kink_width {
+                        s.solver.kink_width = w;
+                    }
+                    if let Some(it) = settings.max_iterations {
+                        s.solver.max_iterations = it;
+                    }
                     let model = full_model.truncated(modes);
                     let cpu0 = thread_cpu_ns();
                     let run = replay_row(&prob, model, s, settings.reference_every)?;

@@ -126,7 +126,8 @@ fn iteration_limit_returns_the_best_iterate() {
     }
 }
 
-/// The benchmark runs a problem file at its own horizon and step, and `--horizon` / `--dt` override them.
+/// The benchmark runs a problem file at its own horizon and step, and `--horizon` / `--dt` override them, as
+/// `--max-iterations` and `--kink-width` override the solver's.
 #[test]
 fn benchmark_respects_the_problem_horizon_and_step() {
     let (_, mut file) = problem(15_000.0, ImpedanceSchedule::Held, 7, 0.03);
@@ -148,6 +149,14 @@ fn benchmark_respects_the_problem_horizon_and_step() {
     assert_eq!((r.horizon, r.dt_s), (4, 0.03));
     assert_eq!(r.reference_solves, 3);
     assert!(r.objective_excess_max.is_some_and(|e| e >= 0.0));
+    // The solver overrides reach every row's planner (and are validated there).
+    settings.reference_every = 0;
+    settings.max_iterations = Some(1);
+    let report = run_planner_benchmark(&settings).expect("bench");
+    assert_eq!(report.rows[0].sqp_iterations_mean, 1.0);
+    settings.kink_width = Some(0.02);
+    let e = run_planner_benchmark(&settings).expect_err("kink width out of range");
+    assert!(e.to_string().contains("solver.kink_width"), "{e}");
 }
 
 /// The shipped problem files (mpc/problems/) are the generated hard set: same settings, replay and models.
