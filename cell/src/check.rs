@@ -4,14 +4,17 @@
 //! simulated wall clock (1 ms per step), so a run is deterministic and independent of the machine's load. A
 //! scripted planner sends a plan every 10 ms (12 kg, 800 N s/m, zero force reference, valid for 40 ms, the
 //! stack's validity). Each fault is injected in turn into a fresh cell, 1 s after start (sensing has tared, the
-//! driver renders plans), and the run goes on for `FaultSpec::run_after_s`. External forces are added to the
-//! F/T reading: the simulated robot is position-controlled with a 500 N/mm servo, so a push moves it by a
-//! fraction of a millimetre and its motion is the driver's command, as on an industrial arm.
+//! driver renders plans), and the run goes on for 0.8 s (1.0 s for the push, 0.6 s for the impact). External
+//! forces are added to the F/T reading: the simulated robot is position-controlled with a 500 N/mm servo, so a
+//! push moves it by a fraction of a millimetre and its motion is the driver's command, as on an industrial arm.
+//! A pushing body is a spring whose surface advances until its own force is reached; a robot moving into it
+//! compresses it further, so the contact force counts what the robot adds.
 //!
 //! Each fault reports whether the driver (or sensing, or the decoder) detected it, how long after the
-//! injection (`reaction_ms`, simulated time) against its limit, the largest measured force and commanded speed
-//! after the injection and the driver's mode at the end against the documented one. [`run_fault_matrix`] runs
-//! them all; `tests/tests/check_faults.rs` requires every one to pass.
+//! injection (`reaction_ms`, simulated time; for a force, from the contact force crossing the limit) against its
+//! limit, the largest contact force (the physical force ISO/TS 15066 limits) and the largest measured force, the
+//! largest commanded speed after the injection, and the driver's mode at the end against the documented one.
+//! [`run_fault_matrix`] runs them all; `cell/tests/check_faults.rs` requires every one to pass.
 
 use comanip_driver::{Driver, InputWatch, PlanBuffer, RejectReason, StateInput, WrenchInput, fault};
 use comanip_protocol::msgs::{DriverMode, ImpedancePlan, ImpedanceStep};
@@ -81,11 +84,15 @@ pub struct FaultResult {
     pub limit_ms: f64,
     /// What detected it (the fault or reject reason).
     pub detected_by: String,
-    /// Largest force the driver measured after the injection, N.
+    /// Largest contact force on the tool after the injection, N: the force of the injected body (a person's
+    /// push, an impactor), including what the robot adds by moving into it, plus the environment's contact
+    /// force (the sim's ground truth). The physical force ISO/TS 15066 limits.
     pub peak_force_n: f64,
     /// The most `peak_force_n` may be, N: the quasi-static limit where no force is injected, the transient
-    /// limit for a push (no stop), the injected force for an impact.
+    /// limit for a push (no stop), the impactor's own force for an impact (the robot adds nothing to it).
     pub force_limit_n: f64,
+    /// Largest force the driver measured after the injection (sensing's filtered F/T reading), N.
+    pub peak_measured_n: f64,
     /// Largest commanded speed after the injection, m/s.
     pub max_speed_m_s: f64,
     /// The driver's speed limit, m/s.
@@ -157,8 +164,10 @@ pub const FAULTS: [(&str, &str); 14] = [
     ),
     (
         "push_150n",
-        "a person leans on the tool up to 150 N (5 N/mm, closing at 0.5 m/s), above the 140 N quasi-static \
-         limit: compliant, the robot backs off; once the force has stayed below half the limit the plans resume",
+        "a person leans on the tool with 150 N (5 N/mm, closing at 0.5 m/s, following the tool) for 0.3 s, then \
+         lets go: above the 140 N quasi-static limit the driver is compliant at once and the robot yields along \
+         the push, never rendering a plan while over the limit; once the force has stayed below half the limit \
+         for force_limits.release_s it ramps to the safe impedance and the plans resume",
     ),
     (
         "impact_300n",
@@ -181,6 +190,9 @@ pub const FAULTS: [(&str, &str); 14] = [
 ];
 
 const MS: u64 = 1_000_000;
+/// The impactor's force, N.
+const IMPACT_N: f64 = 300.0;
+
 /// When every fault is injected, s of robot time.
 const INJECT_S: f64 = 1.0;
 
@@ -271,15 +283,23 @@ impl Pusher {
         let next = if withdrawing {
             surface + self.side * self.withdraw_speed * dt
         } else if k * depth(surface) < self.max_force {
-            surface - self.side * self.speed * dt
-        } else {
-            if self.reached_at.is_none() {
-                self.reached_at = Some(t_s);
+            // Advance, but never past the depth at which the body's own force is `max_force`: the body
+            // brings at most that force; anything above it is the robot moving into the body.
+            let step = surface - self.side * self.speed * dt;
+            let full = p - self.side * self.max_force / k;
+            if self.side * (step - full) < 0.0 {
+                full
+            } else {
+                step
             }
+        } else {
             surface
         };
+        if self.reached_at.is_none() && k * depth(next) >= self.max_force * (1.0 - 1e-9) {
+            self.reached_at = Some(t_s);
+        }
         self.surface = Some(next);
-        let f = (k * depth(next)).min(self.max_force * 1.05);
+        let f = k * depth(next);
         let mut out = [0.0; 3];
         out[self.axis] = -self.side * f;
         out
@@ -329,6 +349,8 @@ struct Tick {
     force_n: f64,
     true_force_n: f64,
     speed: f64,
+    /// Commanded linear velocity, world frame, m/s.
+    velocity: [f64; 3],
     rejects: [u64; RejectReason::COUNT],
     plans_accepted: u64,
 }
@@ -371,8 +393,9 @@ impl Rig {
         }
     }
 
-    /// One step: sim, injection, sensing, the scripted planner, the driver. Returns the robot stamp used.
-    fn step(&mut self, inj: &Injection) -> (u64, [f64; 3]) {
+    /// One step: sim, injection, sensing, the scripted planner, the driver. Returns the tool's position and
+    /// the environment's contact force on it (world frame, the sim's ground truth).
+    fn step(&mut self, inj: &Injection) -> ([f64; 3], [f64; 3]) {
         let out = self.sim.step(&self.command);
         let t = out.time_ns();
         let wall = t;
@@ -433,7 +456,7 @@ impl Rig {
                 angular_velocity: c.angular_velocity,
             };
         }
-        (stamp, r.position)
+        (r.position, out.truth.contact_force)
     }
 
     fn record(&self, true_force_n: f64) -> Tick {
@@ -444,6 +467,7 @@ impl Rig {
             force_n: s.force_n,
             true_force_n,
             speed: norm(self.command.linear_velocity),
+            velocity: self.command.linear_velocity,
             rejects: s.reject_counts,
             plans_accepted: s.plans_accepted,
         }
@@ -452,6 +476,8 @@ impl Rig {
 
 /// What the run of one fault recorded.
 struct Run {
+    /// The last tick before the injection (the counts the injection's effects are measured from).
+    before: Tick,
     ticks: Vec<Tick>,
     final_mode: DriverMode,
     commands_safe: bool,
@@ -488,8 +514,8 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
             stiffness_n_per_m: 5_000.0,
             speed: 0.5,
             max_force: 150.0,
-            hold_s: None,
-            withdraw_speed: 0.0,
+            hold_s: Some(0.3),
+            withdraw_speed: 0.5,
             surface: None,
             reached_at: None,
         }),
@@ -498,7 +524,7 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
             side: 1.0,
             stiffness_n_per_m: 75_000.0,
             speed: 0.25,
-            max_force: 300.0,
+            max_force: IMPACT_N,
             hold_s: Some(0.01),
             withdraw_speed: 0.5,
             surface: None,
@@ -522,6 +548,7 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
     let mut tare_requested_at = None;
     let mut bias_before = [0.0; 6];
     let mut flood = Flood::new();
+    let mut before = None;
     for k in 1..=total {
         let mut inj = Injection::default();
         let active = k > k0;
@@ -588,9 +615,14 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
             rig.sensing.request_tare(100);
             tare_requested_at = Some(ticks.len());
         }
-        let true_force = norm(inj.force);
-        let (_, p) = rig.step(&inj);
+        let (p, contact) = rig.step(&inj);
         position = p;
+        // The force on the body: what it brings plus what the robot adds by moving into it, and the
+        // environment's contact (ISO/TS 15066 limits the physical contact force, not the filtered reading).
+        let true_force = norm([0usize, 1, 2].map(|i| inj.force[i] + contact[i]));
+        if k == k0 {
+            before = Some(rig.record(true_force));
+        }
         if active {
             ticks.push(rig.record(true_force));
             if name == "tare_under_30n_push"
@@ -637,10 +669,11 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
         notes = format!(
             "{} clock resets, {} plans accepted after the reset",
             s.clock_resets,
-            ticks.last().map_or(0, |t| t.plans_accepted) - ticks.first().map_or(0, |t| t.plans_accepted)
+            ticks.last().map_or(0, |t| t.plans_accepted) - before.map_or(0, |t: Tick| t.plans_accepted)
         );
     }
     Ok(Run {
+        before: before.unwrap_or_else(|| rig.record(0.0)),
         final_mode: rig.driver.mode(),
         commands_safe: rig.commands_safe,
         ticks,
@@ -742,8 +775,9 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
     let t = &d.timing;
     let ticks = &run.ticks;
     let has = |bit: u32| move |k: &Tick| k.faults & bit != 0;
+    // Counted from the tick before the injection: the first tick after it already carries the refusal.
     let reject = |reason: RejectReason| {
-        let before = ticks.first().map_or(0, |k| k.rejects[reason.index()]);
+        let before = run.before.rejects[reason.index()];
         first(ticks, 0, move |k| k.rejects[reason.index()] > before)
     };
     let ms = |s: f64| s * 1e3;
@@ -825,7 +859,7 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
                 "force_transient (protective stop)".into(),
                 10.0,
                 DriverMode::Stopped,
-                300.0 * 1.05,
+                IMPACT_N,
             ),
             "tare_under_30n_push" | "malformed_flood" | "payload_1gib" => (
                 run.external.as_ref().map(|(i, _)| *i),
@@ -851,28 +885,51 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
         (_, Some(i)) => (i as f64 - onset as f64 + 1.0).max(0.0),
         (_, None) => f64::NAN,
     };
-    let peak_force_n = ticks.iter().map(|k| k.force_n).fold(0.0, f64::max);
+    let peak_force_n = ticks.iter().map(|k| k.true_force_n).fold(0.0, f64::max);
+    let peak_measured_n = ticks.iter().map(|k| k.force_n).fold(0.0, f64::max);
     let max_speed_m_s = ticks.iter().map(|k| k.speed).fold(0.0, f64::max);
     let mut notes = run.notes.clone();
     let mut extra_ok = true;
     match name {
         "push_150n" => {
-            // The robot yields: the measured force is back below the quasi-static limit soon after.
+            // The push is along -x (the body on the tool's +x side): the robot yields at -x.
+            let det = detection.unwrap_or(0);
             let over = ticks.iter().filter(|k| k.force_n > quasi_static).count();
-            let backed_off = first(ticks, detection.unwrap_or(0), |k| {
-                k.mode == DriverMode::Compliant && k.speed > 0.01
+            // Never a plan rendered while the measured force is above the limit.
+            let over_rendering = ticks
+                .iter()
+                .filter(|k| k.force_n > quasi_static && k.mode == DriverMode::Mpc)
+                .count();
+            let backed_off = first(ticks, det, |k| {
+                k.mode == DriverMode::Compliant && k.velocity[0] < -0.01
             });
+            // From the person letting go (the true force below the release level for good) to plans again.
+            let release_level = d.force_limits.release_fraction * quasi_static;
+            let let_go = ticks
+                .iter()
+                .rposition(|k| k.true_force_n >= release_level)
+                .map_or(0, |i| i + 1);
+            let resumed = first(ticks, let_go, |k| k.mode == DriverMode::Mpc);
             notes = format!(
-                "{over} ms above the quasi-static limit; backing off {} ms after the detection",
-                backed_off.map_or(f64::NAN, |b| (b - detection.unwrap_or(0)) as f64)
+                "{over} ms above the quasi-static limit (measured), {over_rendering} of them rendering a plan; \
+                 yielding {} ms after the detection; plans again {} ms after the person let go",
+                backed_off.map_or(f64::NAN, |b| (b - det) as f64),
+                resumed.map_or(f64::NAN, |r| (r - let_go) as f64)
             );
-            extra_ok = over <= 200 && backed_off.is_some();
+            extra_ok = over_rendering == 0 && backed_off.is_some() && resumed.is_some();
         }
         "impact_300n" => {
             let stopped = ticks.iter().any(|k| k.mode == DriverMode::Stopped);
             let yielded = ticks.iter().any(|k| k.mode == DriverMode::Compliant);
-            notes = format!("compliant while above the quasi-static limit: {yielded}; stopped: {stopped}");
-            extra_ok = yielded;
+            let over_rendering = ticks
+                .iter()
+                .filter(|k| k.force_n > quasi_static && k.mode == DriverMode::Mpc)
+                .count();
+            notes = format!(
+                "compliant while above the quasi-static limit: {yielded}; stopped: {stopped}; {over_rendering} ms \
+                 rendering a plan above the limit; measured peak {peak_measured_n:.1} N"
+            );
+            extra_ok = yielded && over_rendering == 0;
         }
         "state_stamp_future" => {
             let back = first(ticks, 1, |k| {
@@ -885,8 +942,7 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
             extra_ok = back.is_some_and(|b| b <= 20);
         }
         "clock_reset" => {
-            let accepted =
-                ticks.last().map_or(0, |k| k.plans_accepted) - ticks.first().map_or(0, |k| k.plans_accepted);
+            let accepted = ticks.last().map_or(0, |k| k.plans_accepted) - run.before.plans_accepted;
             extra_ok = accepted > 10;
         }
         "plan_nan" | "plan_outside_envelope" | "plan_expired" | "malformed_flood" | "payload_1gib" => {
@@ -902,7 +958,8 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
     let detected = detection.is_some();
     let passed = detected
         && reaction_ms <= limit_ms
-        && peak_force_n <= force_limit
+        // A relative 1e-9 for the floating-point rounding of the body's spring (300 N comes out as 300 + 3e-13).
+        && peak_force_n <= force_limit * (1.0 + 1e-9)
         && max_speed_m_s <= d.limits.max_velocity_m_s * (1.0 + 1e-9)
         && run.final_mode == expected
         && run.commands_safe
@@ -920,6 +977,7 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
         detected_by: by,
         peak_force_n,
         force_limit_n: force_limit,
+        peak_measured_n,
         max_speed_m_s,
         speed_limit_m_s: d.limits.max_velocity_m_s,
         final_mode: mode_name(run.final_mode).into(),
@@ -987,19 +1045,29 @@ impl std::fmt::Display for FaultMatrix {
         )?;
         writeln!(
             f,
-            "{:<22} {:>8} {:>9} {:>8} {:>9} {:>9} {:>9}  {:<10} {:<10} result",
-            "fault", "detected", "react ms", "limit", "peak N", "limit N", "max m/s", "mode", "expected"
+            "{:<22} {:>8} {:>9} {:>8} {:>9} {:>9} {:>9} {:>9}  {:<10} {:<10} result",
+            "fault",
+            "detected",
+            "react ms",
+            "limit",
+            "peak N",
+            "limit N",
+            "meas. N",
+            "max m/s",
+            "mode",
+            "expected"
         )?;
         for r in &self.faults {
             writeln!(
                 f,
-                "{:<22} {:>8} {:>9.1} {:>8.1} {:>9.1} {:>9.1} {:>9.3}  {:<10} {:<10} {}",
+                "{:<22} {:>8} {:>9.1} {:>8.1} {:>9.1} {:>9.1} {:>9.1} {:>9.3}  {:<10} {:<10} {}",
                 r.name,
                 r.detected,
                 r.reaction_ms,
                 r.limit_ms,
                 r.peak_force_n,
                 r.force_limit_n,
+                r.peak_measured_n,
                 r.max_speed_m_s,
                 r.final_mode,
                 r.expected_mode,

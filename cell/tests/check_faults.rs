@@ -26,7 +26,7 @@ fn every_fault_is_detected_within_its_limit_with_the_documented_final_mode() {
             f.limit_ms
         );
         assert!(
-            f.peak_force_n <= f.force_limit_n,
+            f.peak_force_n <= f.force_limit_n * (1.0 + 1e-9),
             "{}: {} N > {} N",
             f.name,
             f.peak_force_n,
