@@ -94,14 +94,21 @@ impl Default for Config {
 /// Smoothing of the driver's commands before they reach the arm: per-cycle limits on the commanded Cartesian
 /// twist, its rate and its jerk (libfranka's `limitRate` with these values). Each must be positive and at most
 /// Franka's own limit (in brackets), so franka-rs's rate limiter behind it, at Franka's limits, never has to cut.
+///
+/// The arm judges a Cartesian stream on the joint trajectory its inverse kinematics makes of it too (the reflex
+/// `cartesian_motion_generator_joint_velocity_discontinuity` when a joint's acceleration passes 10 rad/s^2 on an
+/// FR3): at the ready pose `J^+` maps 1 m/s^2 to about 3 rad/s^2 on joints 2 and 4, so Franka's own Cartesian
+/// limits are far beyond what the joints allow. With the kinematic model loaded, the acceleration and jerk limits
+/// are lowered per cycle to keep the implied joint acceleration and jerk within `max_joint_acceleration_rad_s2`
+/// and `max_joint_jerk_rad_s3` ([`crate::Smoother::set_joint_gains`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Smoothing {
     /// m/s (3.0). Default 1.0.
     pub max_velocity_m_s: f64,
-    /// m/s^2 (9.0). Default 4.0.
+    /// m/s^2 (9.0). Default 2.0 (the driver's own `limits.max_acceleration_m_s2`).
     pub max_acceleration_m_s2: f64,
-    /// m/s^3 (4500). Default 1500.
+    /// m/s^3 (4500). Default 1000.
     pub max_jerk_m_s3: f64,
     /// rad/s (2.5). Default 1.0.
     pub max_angular_velocity_rad_s: f64,
@@ -109,17 +116,25 @@ pub struct Smoothing {
     pub max_angular_acceleration_rad_s2: f64,
     /// rad/s^3 (8500). Default 3000.
     pub max_angular_jerk_rad_s3: f64,
+    /// Joint acceleration the smoothed command may imply, rad/s^2 (10 on an FR3, 7.5 on a Panda's joint 2).
+    /// Default 5.0.
+    pub max_joint_acceleration_rad_s2: f64,
+    /// Joint jerk the smoothed command may imply, rad/s^3 (5000 on an FR3, 3750 on a Panda's joint 2). Default
+    /// 2500.
+    pub max_joint_jerk_rad_s3: f64,
 }
 
 impl Default for Smoothing {
     fn default() -> Self {
         Self {
             max_velocity_m_s: 1.0,
-            max_acceleration_m_s2: 4.0,
-            max_jerk_m_s3: 1500.0,
+            max_acceleration_m_s2: 2.0,
+            max_jerk_m_s3: 1000.0,
             max_angular_velocity_rad_s: 1.0,
             max_angular_acceleration_rad_s2: 6.0,
             max_angular_jerk_rad_s3: 3000.0,
+            max_joint_acceleration_rad_s2: 5.0,
+            max_joint_jerk_rad_s3: 2500.0,
         }
     }
 }
@@ -178,6 +193,10 @@ pub struct FrankaConfig {
     /// Run this long, then bring the arm to rest and finish the motion (the first safe test, scripted runs), s;
     /// none: until shut down. In (0, 86400].
     pub duration_s: Option<f64>,
+    /// Flight recorder: when set, the last 60 s of cycles (command, smoothed command, its derivatives, the joint
+    /// acceleration and jerk they imply, timing) are written to this CSV file whenever a motion ends, a reflex
+    /// included. Unset by default.
+    pub trace_path: Option<std::path::PathBuf>,
 }
 
 impl Default for FrankaConfig {
@@ -194,6 +213,7 @@ impl Default for FrankaConfig {
             collision: Collision::default(),
             smoothing: Smoothing::default(),
             duration_s: None,
+            trace_path: None,
         }
     }
 }
@@ -280,6 +300,12 @@ impl FrankaConfig {
                 17.0,
             ),
             ("max_angular_jerk_rad_s3", m.max_angular_jerk_rad_s3, 8500.0),
+            (
+                "max_joint_acceleration_rad_s2",
+                m.max_joint_acceleration_rad_s2,
+                10.0,
+            ),
+            ("max_joint_jerk_rad_s3", m.max_joint_jerk_rad_s3, 5000.0),
         ] {
             in_open_closed(&format!("franka.smoothing.{key}"), value, 0.0, franka)?;
         }

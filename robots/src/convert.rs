@@ -1,5 +1,7 @@
 //! Pure conversions between Franka's column-major homogeneous matrices and wrenches and the contract's poses,
-//! twists and wrenches. No I/O.
+//! twists and wrenches, and the Jacobian's pseudo-inverse. No I/O, no allocation.
+
+use nalgebra::{SMatrix, SVector};
 
 /// Position and orientation `[x, y, z, w]` of a column-major 4x4 homogeneous transform (`O_T_EE`).
 pub fn pose_from_matrix(m: &[f64; 16]) -> ([f64; 3], [f64; 4]) {
@@ -128,6 +130,42 @@ pub fn twist(zero_jacobian: &[f64; 42], dq: &[f64; 7]) -> [f64; 6] {
     std::array::from_fn(|row| (0..7).map(|col| zero_jacobian[col * 6 + row] * dq[col]).sum())
 }
 
+/// The pseudo-inverse `J^+` of the column-major 6x7 zero Jacobian, damped (`J^T (J J^T + l^2 I)^-1`, `l` =
+/// 1e-3) so it stays bounded at a singularity. Joint rates from a twist: `dq = J^+ v`. None when `J J^T` cannot be
+/// inverted (a non-finite Jacobian).
+pub fn pseudo_inverse(zero_jacobian: &[f64; 42]) -> Option<SMatrix<f64, 7, 6>> {
+    let j = SMatrix::<f64, 6, 7>::from_column_slice(zero_jacobian);
+    let jjt = j * j.transpose() + SMatrix::<f64, 6, 6>::identity() * 1e-6;
+    let inverse = jjt.try_inverse()?;
+    let pinv = j.transpose() * inverse;
+    pinv.iter().all(|v| v.is_finite()).then_some(pinv)
+}
+
+/// The largest row norm over the joints of `J^+`'s translational columns (rad/m) and of its rotational ones
+/// (rad/rad): a joint's rate is at most `linear |v| + angular |w|`.
+pub fn joint_gains(pinv: &SMatrix<f64, 7, 6>) -> (f64, f64) {
+    let mut gains = (0.0f64, 0.0f64);
+    for row in pinv.row_iter() {
+        let lin = (row[0] * row[0] + row[1] * row[1] + row[2] * row[2]).sqrt();
+        let ang = (row[3] * row[3] + row[4] * row[4] + row[5] * row[5]).sqrt();
+        gains = (gains.0.max(lin), gains.1.max(ang));
+    }
+    gains
+}
+
+/// `J^+ x` for a Cartesian rate `x` (linear then angular): the largest joint rate's magnitude and its joint
+/// (1..7).
+pub fn largest_joint_rate(pinv: &SMatrix<f64, 7, 6>, x: &[f64; 6]) -> (f64, u8) {
+    let q = pinv * SVector::<f64, 6>::from_column_slice(x);
+    q.iter().enumerate().fold((0.0, 0), |(m, j), (i, v)| {
+        if v.abs() > m {
+            (v.abs(), i as u8 + 1)
+        } else {
+            (m, j)
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,5 +213,30 @@ mod tests {
         j[6 + 5] = 2.0; // joint 2 turns about z
         let t = twist(&j, &[0.1, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0]);
         assert!(close(&t, &[0.1, 0.0, 0.0, 0.0, 0.0, 0.4], 1e-15));
+    }
+
+    #[test]
+    fn the_pseudo_inverse_maps_a_twist_back_to_the_joint_rates() {
+        // A redundant arm's Jacobian: the minimum-norm joint rates realise the twist exactly.
+        let mut j = [0.0; 42];
+        for (k, v) in j.iter_mut().enumerate() {
+            *v = ((k * 7919) % 13) as f64 / 13.0 - 0.5 + if k % 7 == 0 { 1.0 } else { 0.0 };
+        }
+        let pinv = pseudo_inverse(&j).expect("full rank");
+        let x = [0.1, -0.2, 0.05, 0.3, 0.0, -0.1];
+        let q: [f64; 7] = std::array::from_fn(|r| (0..6).map(|c| pinv[(r, c)] * x[c]).sum());
+        let back = twist(&j, &q);
+        assert!(close(&back, &x, 1e-5), "{back:?}");
+        let (largest, joint) = largest_joint_rate(&pinv, &x);
+        let abs_max = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!((largest - abs_max).abs() < 1e-12 && (1..=7).contains(&joint));
+        let (lin, ang) = joint_gains(&pinv);
+        let lin_norm = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+        let ang_norm = (x[3] * x[3] + x[4] * x[4] + x[5] * x[5]).sqrt();
+        assert!(
+            largest <= lin * lin_norm + ang * ang_norm + 1e-12,
+            "the gains bound every joint"
+        );
+        assert!(pseudo_inverse(&[f64::NAN; 42]).is_none());
     }
 }

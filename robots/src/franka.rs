@@ -26,9 +26,15 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::config::{FrankaConfig, Realtime, WrenchSource};
-use crate::convert::{matrix_from_pose, pose_from_matrix, twist, wrench_in_ee};
+use crate::convert::{
+    joint_gains, largest_joint_rate, matrix_from_pose, pose_from_matrix, pseudo_inverse, twist, wrench_in_ee,
+};
 use crate::smoother::Smoother;
 use crate::stats::Histogram;
+use crate::trace::{Trace, TraceRow};
+
+/// Cycles the flight recorder keeps (`franka.trace_path`): 60 s at 1 kHz.
+pub const TRACE_CYCLES: usize = 60_000;
 
 /// Frame of `robot/state` and `robot/command` (Franka's base frame O).
 pub const BASE_FRAME: &str = "base";
@@ -114,6 +120,14 @@ pub struct FrankaReport {
     pub peak_acceleration_m_s2: f64,
     /// Peak commanded translational jerk, m/s^3.
     pub peak_jerk_m_s3: f64,
+    /// The smoothing kept the implied joint acceleration and jerk within the joint limits (the kinematic model
+    /// was loaded); false: Cartesian limits only.
+    pub joint_aware: bool,
+    /// Peak joint acceleration the commands implied (`|J^+ a|` at the measured configuration), rad/s^2 (0
+    /// without the model).
+    pub peak_joint_acceleration_rad_s2: f64,
+    /// Peak joint jerk the commands implied (`|J^+ j|`), rad/s^3 (0 without the model).
+    pub peak_joint_jerk_rad_s3: f64,
     /// The arm was at rest when the last motion finished.
     pub finished_at_rest: bool,
 }
@@ -166,6 +180,7 @@ struct Cycle<'a> {
     ft_msg: WrenchStamped,
     smoother: Smoother,
     latency: Box<Histogram<2000>>,
+    trace: Option<Trace>,
     wait: Duration,
     motion_cycles: u64,
     last_lost_in_window: u64,
@@ -206,10 +221,17 @@ impl Cycle<'_> {
 
         // The contract: ft/raw first, robot/state last (the driver ticks on the state).
         let (position, orientation) = pose_from_matrix(&state.O_T_EE);
-        let t = match self.model {
-            Some(model) => twist(&model.zero_jacobian(Frame::EndEffector, state), &state.dq),
-            None => state.O_dP_EE_c,
+        let (t, pinv) = match self.model {
+            Some(model) => {
+                let jacobian = model.zero_jacobian(Frame::EndEffector, state);
+                (twist(&jacobian, &state.dq), pseudo_inverse(&jacobian))
+            }
+            None => (state.O_dP_EE_c, None),
         };
+        if let Some(pinv) = pinv.as_ref() {
+            let (linear, angular) = joint_gains(pinv);
+            self.smoother.set_joint_gains(linear, angular);
+        }
         let stamp = Time::from_nanos(stamp_ns);
         if let Some(ft_pub) = self.ft_pub.as_mut() {
             let w = wrench_in_ee(
@@ -240,6 +262,8 @@ impl Cycle<'_> {
             self.finishing =
                 self.shutdown.is_triggered() || self.config.duration_s.is_some_and(|d| elapsed_s >= d);
         }
+        let mut asked = None;
+        let mut late = false;
         let step = if self.finishing {
             // Bring the arm to rest along its motion, then finish.
             self.smoother.step(None)
@@ -247,16 +271,50 @@ impl Cycle<'_> {
             let command = self.commands.wait_for(stamp_ns, self.wait);
             if command.is_none() {
                 self.report.late_commands += 1;
+                late = true;
             }
+            asked = command.as_ref().map(|c| [c.pose[12], c.pose[13], c.pose[14]]);
             self.smoother.step(command.as_ref().map(|c| (&c.pose, &c.twist)))
         };
         self.report.smoothed_cycles += u64::from(step.limited);
+        let (accel, jerk) = (self.smoother.acceleration(), self.smoother.jerk());
+        let (joint_acceleration, joint_jerk) = match pinv.as_ref() {
+            Some(pinv) => (largest_joint_rate(pinv, &accel), largest_joint_rate(pinv, &jerk)),
+            None => ((0.0, 0), (0.0, 0)),
+        };
+        let r = &mut self.report;
+        r.peak_joint_acceleration_rad_s2 = r.peak_joint_acceleration_rad_s2.max(joint_acceleration.0);
+        r.peak_joint_jerk_rad_s3 = r.peak_joint_jerk_rad_s3.max(joint_jerk.0);
         let mut output = CartesianPose::new(step.pose);
         if self.finishing && self.smoother.at_rest() {
             output.motion_finished = true;
             self.report.finished_at_rest = true;
         }
-        self.latency.record(start.elapsed().as_nanos() as u64);
+        let latency_ns = start.elapsed().as_nanos() as u64;
+        self.latency.record(latency_ns);
+        if let Some(trace) = self.trace.as_mut() {
+            let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let twist = self.smoother.twist();
+            let limits = self.smoother.effective();
+            trace.push(TraceRow {
+                motion: u32::try_from(self.report.motions).unwrap_or(u32::MAX),
+                time_ms: state.time.as_millis(),
+                period_ms: period.as_millis(),
+                late,
+                latency_us: latency_ns as f32 * 1e-3,
+                asked: asked.unwrap_or([step.pose[12], step.pose[13], step.pose[14]]),
+                commanded: [step.pose[12], step.pose[13], step.pose[14]],
+                velocity: [twist[0], twist[1], twist[2]],
+                acceleration: [accel[0], accel[1], accel[2]],
+                jerk: [jerk[0], jerk[1], jerk[2]],
+                angular: [norm(&twist[3..]), norm(&accel[3..]), norm(&jerk[3..])],
+                limits: [limits.acceleration, limits.jerk],
+                joint_acceleration,
+                joint_jerk,
+                joint_speed: state.dq.iter().fold(0.0, |m, v| m.max(v.abs())),
+                success_rate: state.control_command_success_rate,
+            });
+        }
         output
     }
 }
@@ -348,6 +406,7 @@ pub fn run(
         },
         smoother: Smoother::new(&config.smoothing),
         latency: Box::default(),
+        trace: config.trace_path.as_ref().map(|_| Trace::new(TRACE_CYCLES)),
         wait: Duration::from_secs_f64(config.command_wait_us * 1e-6),
         motion_cycles: 0,
         last_lost_in_window: 0,
@@ -370,6 +429,9 @@ pub fn run(
             peak_velocity_m_s: 0.0,
             peak_acceleration_m_s2: 0.0,
             peak_jerk_m_s3: 0.0,
+            joint_aware: model.is_some(),
+            peak_joint_acceleration_rad_s2: 0.0,
+            peak_joint_jerk_rad_s3: 0.0,
             finished_at_rest: false,
         },
     };
@@ -383,6 +445,16 @@ pub fn run(
             config.franka_rate_limiting,
             config.cutoff_frequency_hz,
         );
+        if let (Some(trace), Some(path)) = (cycle.trace.as_ref(), config.trace_path.as_ref()) {
+            match trace.write_csv(path) {
+                Ok(()) => eprintln!(
+                    "robot: flight recorder: the last {} cycles written to {}",
+                    trace.len(),
+                    path.display()
+                ),
+                Err(e) => eprintln!("robot: flight recorder: cannot write {}: {e}", path.display()),
+            }
+        }
         match result {
             Ok(()) => break,
             Err(FrankaError::Control(exception)) => {

@@ -53,6 +53,7 @@ pub mod convert;
 pub mod franka;
 pub mod smoother;
 mod stats;
+pub mod trace;
 
 use comanip_bus::{Bus, Shutdown};
 use serde::Serialize;
@@ -97,6 +98,7 @@ pub fn summary(report: &Report) -> String {
             "robot (franka, FCI {}): {} cycles in {} motion(s); state-to-command p50 {:.0} us, p99 {:.0} us, max {:.0} us\n\
              robot: {} late commands, {} missed cycles; the robot reported {} lost cycles (lowest success rate {:.3})\n\
              robot: {} smoothed cycles; peak commanded speed {:.3} m/s, acceleration {:.2} m/s^2, jerk {:.0} m/s^3\n\
+             robot: implied joint acceleration peak {:.2} rad/s^2, jerk {:.0} rad/s^3 ({})\n\
              robot: errors {:?}, {} recoveries, {}",
             r.server_version,
             r.cycles,
@@ -112,6 +114,13 @@ pub fn summary(report: &Report) -> String {
             r.peak_velocity_m_s,
             r.peak_acceleration_m_s2,
             r.peak_jerk_m_s3,
+            r.peak_joint_acceleration_rad_s2,
+            r.peak_joint_jerk_rad_s3,
+            if r.joint_aware {
+                "joint-aware smoothing"
+            } else {
+                "no kinematic model: Cartesian limits only"
+            },
             r.errors,
             r.recoveries,
             if r.finished_at_rest {

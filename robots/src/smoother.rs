@@ -27,14 +27,34 @@ pub struct Step {
     pub extrapolated: bool,
 }
 
-/// The smoother's state: the last commanded pose and its twist and acceleration (finite differences over one
-/// cycle, as the FCI judges them).
+/// Share of the joint acceleration and jerk budget given to the translational part of the command; the
+/// rotational part has the rest (see [`Smoother::set_joint_gains`]).
+pub const TRANSLATIONAL_SHARE: f64 = 0.75;
+
+/// The Cartesian limits in force: the configured ones, lowered where the arm's configuration maps them to joint
+/// accelerations or jerks beyond the joint limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Effective {
+    /// Translational acceleration, m/s^2.
+    pub acceleration: f64,
+    /// Translational jerk, m/s^3.
+    pub jerk: f64,
+    /// Rotational acceleration, rad/s^2.
+    pub angular_acceleration: f64,
+    /// Rotational jerk, rad/s^3.
+    pub angular_jerk: f64,
+}
+
+/// The smoother's state: the last commanded pose and its twist, acceleration and jerk (finite differences over
+/// one cycle, as the FCI judges them).
 #[derive(Debug, Clone)]
 pub struct Smoother {
     limits: Smoothing,
+    effective: Effective,
     pose: [f64; 16],
     twist: [f64; 6],
     accel: [f64; 6],
+    jerk: [f64; 6],
     max_jerk: f64,
     max_accel: f64,
     max_speed: f64,
@@ -46,6 +66,26 @@ fn rotation(m: &[f64; 16]) -> Matrix3<f64> {
 
 fn translation(m: &[f64; 16]) -> Vector3<f64> {
     Vector3::new(m[12], m[13], m[14])
+}
+
+/// The rotation vector (axis times angle) of a rotation matrix `m`, robust to the rounding that makes a product
+/// of two nearly equal rotations slightly non-orthonormal: the angle is `atan2(|vee(m - m^T)| / 2, (tr m - 1) /
+/// 2)`, finite where `acos((tr m - 1) / 2)` (nalgebra's `scaled_axis`) turns NaN once the trace passes 3. Exact
+/// away from 180 degrees, which one cycle's rotation and a tracking gap never reach.
+fn rotation_vector(m: &Matrix3<f64>) -> Vector3<f64> {
+    let v = 0.5
+        * Vector3::new(
+            m[(2, 1)] - m[(1, 2)],
+            m[(0, 2)] - m[(2, 0)],
+            m[(1, 0)] - m[(0, 1)],
+        );
+    let sin = v.norm();
+    let cos = 0.5 * (m.trace() - 1.0);
+    if sin < 1e-12 {
+        // At (or numerically at) zero rotation the vector is the skew part itself.
+        return if cos > 0.0 { v } else { Vector3::zeros() };
+    }
+    v * (sin.atan2(cos) / sin)
 }
 
 fn norm3(v: &[f64]) -> f64 {
@@ -85,12 +125,23 @@ impl Smoother {
         }
         Self {
             limits: limits.clone(),
+            effective: Self::configured(limits),
             pose,
             twist: [0.0; 6],
             accel: [0.0; 6],
+            jerk: [0.0; 6],
             max_jerk: 0.0,
             max_accel: 0.0,
             max_speed: 0.0,
+        }
+    }
+
+    fn configured(l: &Smoothing) -> Effective {
+        Effective {
+            acceleration: l.max_acceleration_m_s2,
+            jerk: l.max_jerk_m_s3,
+            angular_acceleration: l.max_angular_acceleration_rad_s2,
+            angular_jerk: l.max_angular_jerk_rad_s3,
         }
     }
 
@@ -99,6 +150,52 @@ impl Smoother {
         self.pose = *pose;
         self.twist = [0.0; 6];
         self.accel = [0.0; 6];
+        self.jerk = [0.0; 6];
+    }
+
+    /// Lowers the Cartesian acceleration and jerk limits for this cycle so the joint accelerations and jerks they
+    /// imply stay within `max_joint_acceleration_rad_s2` and `max_joint_jerk_rad_s3`.
+    ///
+    /// `linear` and `angular` are the largest row norms, over the seven joints, of the translational and
+    /// rotational columns of the Jacobian's pseudo-inverse `J^+` at the arm's configuration (rad/m, rad/rad):
+    /// the joint acceleration is `J^+ (a - dJ dq)`, so with `|a| <= s A / linear` and `|alpha| <= (1 - s) A /
+    /// angular` (`s` = [`TRANSLATIONAL_SHARE`]) no joint exceeds `A` (the `dJ dq` term, a few percent at the
+    /// driver's speeds, is left to the margin between `A` and the robot's limit). Non-finite or non-positive
+    /// gains leave the configured limits. The gains change with the configuration, slowly at the driver's speeds,
+    /// so the limits do not step.
+    pub fn set_joint_gains(&mut self, linear: f64, angular: f64) {
+        let l = &self.limits;
+        let mut e = Self::configured(l);
+        let cap = |limit: &mut f64, budget: f64, gain: f64| {
+            if gain.is_finite() && gain > 0.0 {
+                *limit = limit.min(budget / gain);
+            }
+        };
+        let s = TRANSLATIONAL_SHARE;
+        cap(&mut e.acceleration, s * l.max_joint_acceleration_rad_s2, linear);
+        cap(&mut e.jerk, s * l.max_joint_jerk_rad_s3, linear);
+        cap(
+            &mut e.angular_acceleration,
+            (1.0 - s) * l.max_joint_acceleration_rad_s2,
+            angular,
+        );
+        cap(&mut e.angular_jerk, (1.0 - s) * l.max_joint_jerk_rad_s3, angular);
+        self.effective = e;
+    }
+
+    /// The limits in force (after [`Smoother::set_joint_gains`]).
+    pub fn effective(&self) -> Effective {
+        self.effective
+    }
+
+    /// The last commanded acceleration (linear then angular, base frame), per s^2.
+    pub fn acceleration(&self) -> [f64; 6] {
+        self.accel
+    }
+
+    /// The last commanded jerk (linear then angular, base frame), per s^3.
+    pub fn jerk(&self) -> [f64; 6] {
+        self.jerk
     }
 
     /// The last commanded pose.
@@ -123,14 +220,14 @@ impl Smoother {
 
     /// The pose one cycle on along the last twist, braked at the acceleration limit.
     fn braking_target(&self) -> [f64; 16] {
-        let l = &self.limits;
+        let e = &self.effective;
         let v = brake(
             Vector3::new(self.twist[0], self.twist[1], self.twist[2]),
-            l.max_acceleration_m_s2 * CYCLE_S,
+            e.acceleration * CYCLE_S,
         );
         let w = brake(
             Vector3::new(self.twist[3], self.twist[4], self.twist[5]),
-            l.max_angular_acceleration_rad_s2 * CYCLE_S,
+            e.angular_acceleration * CYCLE_S,
         );
         let r = Rotation3::new(w * CYCLE_S).into_inner() * rotation(&self.pose);
         compose(&r, &(translation(&self.pose) + v * CYCLE_S))
@@ -144,16 +241,16 @@ impl Smoother {
     /// speed is capped at `sqrt(a d)` for the remaining distance `d` (half the acceleration limit's braking
     /// curve), so the gap closes without the overshoot and ringing a raw step into `limitRate` makes.
     fn tracking_target(&self, target: &[f64; 16], feed_forward: &[f64; 6]) -> [f64; 16] {
-        let l = &self.limits;
+        let e = &self.effective;
         let v_ff = Vector3::new(feed_forward[0], feed_forward[1], feed_forward[2]);
         let w_ff = Vector3::new(feed_forward[3], feed_forward[4], feed_forward[5]);
         let p_last = translation(&self.pose);
         let r_last = rotation(&self.pose);
         // The gap beyond what the feed-forward covers this cycle.
-        let e = translation(target) - (p_last + v_ff * CYCLE_S);
+        let gap = translation(target) - (p_last + v_ff * CYCLE_S);
         let r_pred = Rotation3::new(w_ff * CYCLE_S).into_inner() * r_last;
-        let e_rot = Rotation3::from_matrix_unchecked(rotation(target) * r_pred.transpose()).scaled_axis();
-        if e.norm() < 1e-7 && e_rot.norm() < 1e-7 {
+        let e_rot = rotation_vector(&(rotation(target) * r_pred.transpose()));
+        if gap.norm() < 1e-7 && e_rot.norm() < 1e-7 {
             return *target;
         }
         let correct = |gap: Vector3<f64>, a: f64| -> Vector3<f64> {
@@ -164,8 +261,8 @@ impl Smoother {
             let speed = (d / CYCLE_S).min((a * d).sqrt());
             gap * (speed / d)
         };
-        let v = v_ff + correct(e, l.max_acceleration_m_s2);
-        let w = w_ff + correct(e_rot, l.max_angular_acceleration_rad_s2);
+        let v = v_ff + correct(gap, e.acceleration);
+        let w = w_ff + correct(e_rot, e.angular_acceleration);
         let r = Rotation3::new(w * CYCLE_S).into_inner() * r_last;
         compose(&r, &(p_last + v * CYCLE_S))
     }
@@ -175,6 +272,7 @@ impl Smoother {
     /// non-finite or non-rigid target is treated as none.
     pub fn step(&mut self, target: Option<(&[f64; 16], &[f64; 6])>) -> Step {
         let l = &self.limits;
+        let e = self.effective;
         let valid = target.filter(|(t, v)| t.iter().chain(v.iter()).all(|x| x.is_finite()));
         let extrapolated = valid.is_none();
         let requested = match valid {
@@ -183,11 +281,11 @@ impl Smoother {
         };
         let limited_pose = franka::limit_rate_cartesian_pose(
             l.max_velocity_m_s,
-            l.max_acceleration_m_s2,
-            l.max_jerk_m_s3,
+            e.acceleration,
+            e.jerk,
             l.max_angular_velocity_rad_s,
-            l.max_angular_acceleration_rad_s2,
-            l.max_angular_jerk_rad_s3,
+            e.angular_acceleration,
+            e.angular_jerk,
             &requested,
             &self.pose,
             &self.twist,
@@ -200,11 +298,11 @@ impl Smoother {
                 let braking = self.braking_target();
                 let p = franka::limit_rate_cartesian_pose(
                     l.max_velocity_m_s,
-                    l.max_acceleration_m_s2,
-                    l.max_jerk_m_s3,
+                    e.acceleration,
+                    e.jerk,
                     l.max_angular_velocity_rad_s,
-                    l.max_angular_acceleration_rad_s2,
-                    l.max_angular_jerk_rad_s3,
+                    e.angular_acceleration,
+                    e.angular_jerk,
                     &braking,
                     &self.pose,
                     &self.twist,
@@ -218,24 +316,21 @@ impl Smoother {
         let asked = valid.map_or(requested, |(t, _)| *t);
         let limited = !extrapolated && {
             let dp = (translation(&pose) - translation(&asked)).norm();
-            let dr = Rotation3::from_matrix_unchecked(rotation(&pose) * rotation(&asked).transpose())
-                .scaled_axis()
-                .norm();
+            let dr = rotation_vector(&(rotation(&pose) * rotation(&asked).transpose())).norm();
             dp > 1e-6 || dr > 1e-6
         };
         let v = (translation(&pose) - translation(&self.pose)) / CYCLE_S;
-        let w = Rotation3::from_matrix_unchecked(rotation(&pose) * rotation(&self.pose).transpose())
-            .scaled_axis()
-            / CYCLE_S;
+        let w = rotation_vector(&(rotation(&pose) * rotation(&self.pose).transpose())) / CYCLE_S;
         let twist = [v[0], v[1], v[2], w[0], w[1], w[2]];
         let accel: [f64; 6] = std::array::from_fn(|i| (twist[i] - self.twist[i]) / CYCLE_S);
-        let jerk: [f64; 3] = std::array::from_fn(|i| (accel[i] - self.accel[i]) / CYCLE_S);
+        let jerk: [f64; 6] = std::array::from_fn(|i| (accel[i] - self.accel[i]) / CYCLE_S);
         self.max_speed = self.max_speed.max(norm3(&twist));
         self.max_accel = self.max_accel.max(norm3(&accel));
         self.max_jerk = self.max_jerk.max(norm3(&jerk));
         self.pose = pose;
         self.twist = twist;
         self.accel = accel;
+        self.jerk = jerk;
         Step {
             pose,
             limited,
@@ -316,9 +411,9 @@ mod tests {
             steps += 1;
         }
         assert!(s.at_rest(), "at rest after {steps} cycles");
-        // v^2 / 2a = 0.04 / 8 = 5 mm at 4 m/s^2, a little more with the jerk ramp.
+        // v^2 / 2a = 0.04 / 4 = 10 mm at 2 m/s^2, a little more with the jerk ramp.
         let travel = s.pose()[12] - before;
-        assert!(travel > 0.004 && travel < 0.01, "braking distance {travel}");
+        assert!(travel > 0.009 && travel < 0.013, "braking distance {travel}");
         let [_, a, j] = s.peaks();
         assert!(
             a <= limits.max_acceleration_m_s2 * 1.001 && j <= limits.max_jerk_m_s3 * 1.001,
@@ -338,5 +433,84 @@ mod tests {
         skewed[0] = 3.0; // not a rotation
         let step = s.step(Some((&skewed, &[0.0; 6])));
         assert!(step.extrapolated && (step.pose[0] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_joint_gains_lower_the_limits_so_no_joint_passes_its_own() {
+        let limits = Smoothing::default();
+        let mut s = Smoother::new(&limits);
+        // 3 rad/m (about joint 2 or 4 at the ready pose): 0.75 * 5 / 3 = 1.25 m/s^2, 0.75 * 2500 / 3 = 625 m/s^3.
+        s.set_joint_gains(3.0, 2.0);
+        let e = s.effective();
+        assert!(
+            (e.acceleration - 1.25).abs() < 1e-12 && (e.jerk - 625.0).abs() < 1e-9,
+            "{e:?}"
+        );
+        assert!((e.angular_acceleration - 0.625).abs() < 1e-12 && (e.angular_jerk - 312.5).abs() < 1e-9);
+        // A small gain leaves the configured limits; a non-finite one too.
+        s.set_joint_gains(0.1, 0.1);
+        assert_eq!(s.effective().acceleration, limits.max_acceleration_m_s2);
+        s.set_joint_gains(f64::NAN, f64::INFINITY);
+        assert_eq!(s.effective().jerk, limits.max_jerk_m_s3);
+
+        // A 5 mm jump at 3 rad/m: every cycle within the lowered limits.
+        s.set_joint_gains(3.0, 2.0);
+        s.reset(&down(0.3));
+        for _ in 0..3000 {
+            s.step(Some((&down(0.305), &[0.0; 6])));
+        }
+        let [_, a, j] = s.peaks();
+        assert!(
+            a <= 1.25 * 1.001 && j <= 625.0 * 1.001,
+            "acceleration {a}, jerk {j}"
+        );
+        assert!(
+            (s.pose()[12] - 0.305).abs() < 1e-4,
+            "and it arrives: {}",
+            s.pose()[12]
+        );
+    }
+
+    #[test]
+    fn a_nearly_orthonormal_rotation_never_makes_the_twist_nan() {
+        // The pose franka-sim reports, rounded: its rotation a few 1e-9 off orthonormal. Differencing it with
+        // itself gave a trace just above 3, acos(> 1) = NaN, a NaN twist, and the smoother froze on its last pose
+        // until a late catch-up at the acceleration limit (the reflex seen against franka-sim).
+        let mut pose = down(0.3);
+        for v in pose.iter_mut().take(11) {
+            *v *= 1.0 + 3e-9;
+        }
+        let m = rotation(&pose) * rotation(&pose).transpose();
+        assert!(m.trace() > 3.0, "the case: trace {}", m.trace());
+        assert!(
+            rotation_vector(&m)
+                .iter()
+                .all(|v| v.is_finite() && v.abs() < 1e-8)
+        );
+        let mut s = Smoother::new(&Smoothing::default());
+        s.reset(&pose);
+        let mut x = 0.3;
+        let mut v = 0.0;
+        for _ in 0..200 {
+            v = f64::min(v + 1.0 * CYCLE_S, 0.05);
+            x += v * CYCLE_S;
+            let mut target = pose;
+            target[12] = x;
+            let step = s.step(Some((&target, &[v, 0.0, 0.0, 0.0, 0.0, 0.0])));
+            assert!(!step.extrapolated);
+            assert!(
+                s.twist().iter().chain(&s.acceleration()).all(|v| v.is_finite()),
+                "{:?}",
+                s.twist()
+            );
+        }
+        assert!(
+            (s.pose()[12] - x).abs() < 1e-6,
+            "it follows: {} vs {x}",
+            s.pose()[12]
+        );
+        // And a real rotation still comes out right: 0.01 rad about z.
+        let r = Rotation3::new(Vector3::new(0.0, 0.0, 0.01)).into_inner();
+        assert!((rotation_vector(&r) - Vector3::new(0.0, 0.0, 0.01)).norm() < 1e-12);
     }
 }

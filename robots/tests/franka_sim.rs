@@ -104,6 +104,7 @@ fn can_use_fifo() -> bool {
 /// franka-sim on a free loopback port, stopped when dropped.
 struct FrankaSim {
     port: u16,
+    pid: u32,
     log: PathBuf,
 }
 
@@ -132,7 +133,13 @@ impl FrankaSim {
             .nth(1)
             .map(PathBuf::from)
             .expect("the script names its log");
-        Self { port, log }
+        let pid = text
+            .split_whitespace()
+            .skip_while(|w| *w != "pid")
+            .nth(1)
+            .and_then(|w| w.trim_end_matches(',').parse().ok())
+            .expect("the script names the server's pid");
+        Self { port, pid, log }
     }
 
     fn host(&self) -> String {
@@ -175,6 +182,11 @@ fn rotate_back(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
     std::array::from_fn(|c| r[0][c] * v[0] + r[1][c] * v[1] + r[2][c] * v[2])
 }
 
+/// Where the cell `name` writes its flight recorder.
+fn trace_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("franka-{name}-trace.csv"))
+}
+
 /// The cell under test: franka-sim, the cell process and this process's bus.
 struct Cell {
     sim: FrankaSim,
@@ -207,9 +219,14 @@ impl Cell {
             .is_ok_and(|s| s.success());
         assert!(raised, "chrt -a -f -p 60 on the test process failed");
         let dir = tempfile::tempdir().expect("temp dir");
+        // The flight recorder's CSV outlives the test (the target's temporary directory), for a failed run.
+        let trace = trace_path(name);
+        let _ = std::fs::remove_file(&trace);
         let robot = format!(
-            "backend = \"franka\"\n[franka]\nhost = \"{}\"\nrealtime = \"ignore\"\nwrench_source = \"none\"\n{robot_extra}",
-            sim.host()
+            "backend = \"franka\"\n[franka]\nhost = \"{}\"\nrealtime = \"ignore\"\nwrench_source = \"none\"\n\
+             trace_path = {:?}\n{robot_extra}",
+            sim.host(),
+            trace.display().to_string()
         );
         std::fs::write(dir.path().join("robot.toml"), robot).expect("robot.toml");
         std::fs::write(dir.path().join("sensing.toml"), SENSING).expect("sensing.toml");
@@ -357,7 +374,8 @@ fn sixty_seconds_on_franka_sim_without_a_reflex_or_a_lost_cycle() {
     let started = Instant::now();
     let mut id = 0;
     let mut finished = false;
-    while started.elapsed() < Duration::from_secs(120) {
+    // franka-sim's clock runs slower than the wall on a loaded machine (60 s took 127 s at a load average of 6).
+    while started.elapsed() < Duration::from_secs(300) {
         let state = latest.lock().unwrap().clone();
         let t = track.lock().unwrap().last().map_or(0.0, |s| s.0);
         if let Some(s) = state
@@ -384,7 +402,7 @@ fn sixty_seconds_on_franka_sim_without_a_reflex_or_a_lost_cycle() {
     let log = cell.comanip_log();
     assert!(
         finished,
-        "the cell did not finish its 60 s run within 120 s:\n{log}"
+        "the cell did not finish its 60 s run within 300 s:\n{log}"
     );
     let status = cell
         .comanip
@@ -467,19 +485,23 @@ fn sixty_seconds_on_franka_sim_without_a_reflex_or_a_lost_cycle() {
         "the jump was not smoothed"
     );
     assert!(
-        r["peak_jerk_m_s3"].as_f64().unwrap_or(f64::MAX) <= 1500.0 * 1.001,
+        r["peak_jerk_m_s3"].as_f64().unwrap_or(f64::MAX) <= 1000.0 * 1.001,
         "jerk {}",
         r["peak_jerk_m_s3"]
     );
+    // The joint side: the smoothing knew the arm's kinematics and kept the implied joint acceleration within
+    // its 5 rad/s^2 (half the FR3's 10).
+    assert_eq!(r["joint_aware"], true);
+    assert!(
+        r["peak_joint_acceleration_rad_s2"].as_f64().unwrap_or(f64::MAX) <= 5.0 * 1.1,
+        "implied joint acceleration {}",
+        r["peak_joint_acceleration_rad_s2"]
+    );
 }
 
-/// The cell process killed (SIGKILL) while the arm moves: franka-sim ends the motion and the arm is at rest
-/// where it was, not wherever its last command pointed.
-#[test]
-fn killed_mid_motion_the_motion_is_aborted_and_the_arm_at_rest() {
-    let _one = SIM.lock().unwrap_or_else(|e| e.into_inner());
-    let mut cell = Cell::start("frankakill", "");
-    // A steady push from 1 s: 16.7 mm/s along x.
+/// A steady 10 N push along x from 1 s (16.7 mm/s on the safe admittance), returned once the arm has moved for
+/// 2 s: the track and the stand-in sensor's subscription.
+fn push_for_three_seconds(cell: &Cell) -> (Track, comanip_bus::Subscription) {
     let (track, _latest, sub) =
         stand_in_sensor(
             &cell.bus,
@@ -494,6 +516,17 @@ fn killed_mid_motion_the_motion_is_aborted_and_the_arm_at_rest() {
         );
         std::thread::sleep(Duration::from_millis(10));
     }
+    (track, sub)
+}
+
+/// The cell process killed (SIGKILL) while the arm moves: franka-sim ends the motion and the arm is at rest
+/// where it was, not wherever its last command pointed.
+#[test]
+fn killed_mid_motion_the_motion_is_aborted_and_the_arm_at_rest() {
+    let _one = SIM.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cell = Cell::start("frankakill", "");
+    // A steady push from 1 s: 16.7 mm/s along x.
+    let (track, sub) = push_for_three_seconds(&cell);
     let before = track.lock().unwrap().clone();
     let (_, moving_from) = before.iter().find(|s| s.0 >= 2.0).copied().expect("state at 2 s");
     let (_, last) = *before.last().expect("a state");
@@ -534,4 +567,69 @@ fn killed_mid_motion_the_motion_is_aborted_and_the_arm_at_rest() {
         probe.position
     );
     let _ = std::io::stdout().flush();
+}
+
+/// franka-sim killed (SIGKILL) while the arm moves, as a control box that goes away: the robot service detects
+/// the lost link within franka-rs's 1 s UDP receive timeout and ends with an error naming it, the driver goes to
+/// its stopped mode within its `timing.state_timeout_s` (20 ms) of the last state, and the cell exits non-zero.
+#[test]
+fn franka_sim_stopped_mid_motion_is_detected_and_reported() {
+    let _one = SIM.lock().unwrap_or_else(|e| e.into_inner());
+    let mut cell = Cell::start("frankastop", "");
+    let (_track, _sub) = push_for_three_seconds(&cell);
+    // (wall time, mode) of every driver status.
+    let modes: Arc<Mutex<Vec<(Instant, comanip_protocol::msgs::DriverMode)>>> = Arc::default();
+    let m2 = Arc::clone(&modes);
+    let _status = cell
+        .bus
+        .subscribe(&streams::DRIVER_STATUS, move |r| {
+            m2.lock().unwrap().push((Instant::now(), r.message.mode));
+        })
+        .expect("subscribe driver/status");
+    // The subscription reaches the cell's peer before the kill.
+    std::thread::sleep(Duration::from_millis(300));
+    let pid = cell.sim.pid.to_string();
+    let killed = Instant::now();
+    let status = Command::new("kill").args(["-KILL", &pid]).status().expect("kill");
+    assert!(status.success(), "kill -KILL {pid}");
+
+    // The cell ends by itself, with an error.
+    let exit = loop {
+        if let Some(Ok(Some(exit))) = cell.comanip.as_mut().map(|p| p.0.try_wait()) {
+            break exit;
+        }
+        assert!(
+            killed.elapsed() < Duration::from_secs(10),
+            "the cell did not notice franka-sim was gone within 10 s:\n{}",
+            cell.comanip_log()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let detected = killed.elapsed();
+    let log = cell.comanip_log();
+    let stopped = modes
+        .lock()
+        .unwrap()
+        .iter()
+        .find(|(at, mode)| *at > killed && *mode == comanip_protocol::msgs::DriverMode::Stopped)
+        .map(|(at, _)| at.duration_since(killed));
+    println!(
+        "franka-sim killed: the driver stopped after {stopped:?}, the cell exited ({exit}) after {:.2} s; its log:\n{}",
+        detected.as_secs_f64(),
+        log.lines()
+            .filter(|l| l.contains("robot") || l.contains("panicked"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    let stopped = stopped.unwrap_or_else(|| panic!("the driver never reported its stopped mode:\n{log}"));
+    assert!(stopped < Duration::from_millis(500), "stopped after {stopped:?}");
+    assert!(
+        !exit.success(),
+        "the cell must fail when the robot is gone:\n{log}"
+    );
+    assert!(detected < Duration::from_secs(5), "detected after {detected:?}");
+    assert!(
+        log.contains("UDP") || log.contains("Franka:"),
+        "the error names the lost link:\n{log}"
+    );
 }
