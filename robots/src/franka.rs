@@ -194,6 +194,10 @@ impl Cycle<'_> {
     fn step(&mut self, state: &franka::RobotState, period: franka::Duration) -> CartesianPose {
         let start = Instant::now();
         let stamp_ns = state.time.as_millis().saturating_mul(1_000_000);
+        // Robot cycles this state's command covers beyond one: the robot judges the pose's derivatives over
+        // `period`, so the smoother advances through the cycles this client missed too (at most 20: the FCI
+        // aborts the motion after 20 lost in a row anyway).
+        let mut skipped = 0;
         if self.motion_cycles == 0 {
             // The motion's own reference: FCI v10 takes the measured pose, v5 the last commanded one.
             let seed = match self.version {
@@ -203,7 +207,9 @@ impl Cycle<'_> {
             self.smoother.reset(&seed);
             self.last_lost_in_window = 0;
         } else {
-            self.report.missed_cycles += period.as_millis().saturating_sub(1);
+            let missed = period.as_millis().saturating_sub(1);
+            self.report.missed_cycles += missed;
+            skipped = missed.min(20);
         }
         self.motion_cycles += 1;
         self.report.cycles += 1;
@@ -266,6 +272,9 @@ impl Cycle<'_> {
         let mut late = false;
         let step = if self.finishing {
             // Bring the arm to rest along its motion, then finish.
+            for _ in 0..skipped {
+                self.smoother.step(None);
+            }
             self.smoother.step(None)
         } else {
             let command = self.commands.wait_for(stamp_ns, self.wait);
@@ -274,7 +283,11 @@ impl Cycle<'_> {
                 late = true;
             }
             asked = command.as_ref().map(|c| [c.pose[12], c.pose[13], c.pose[14]]);
-            self.smoother.step(command.as_ref().map(|c| (&c.pose, &c.twist)))
+            let target = command.as_ref().map(|c| (&c.pose, &c.twist));
+            for _ in 0..skipped {
+                self.smoother.step(target);
+            }
+            self.smoother.step(target)
         };
         self.report.smoothed_cycles += u64::from(step.limited);
         let (accel, jerk) = (self.smoother.acceleration(), self.smoother.jerk());
