@@ -357,5 +357,59 @@ mod tests {
         assert_eq!(c.mpc.dt, 0.095);
         assert_eq!(c.mpc.solver.mode, comanip_mpc::SolveMode::RealTimeIteration);
         assert!(Config::from_toml_str("[mpc]\nhorizn = 7").is_err());
+        let c = Config::from_toml_str(
+            "[mpc.costs]\nforce_reference_target_n = [0.0, 0.0, 15.0]\n\
+             force_reference_target_weight = [0.0, 0.0, 0.1]",
+        )
+        .unwrap();
+        assert_eq!(c.mpc.costs.force_reference_target_n, [0.0, 0.0, 15.0]);
+        assert_eq!(c.mpc.costs.force_reference_target_weight, [0.0, 0.0, 0.1]);
+        let e = Config::from_toml_str("[mpc.costs]\nforce_reference_target_weight = [0.0, 0.0, -1.0]")
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("costs.force_reference_target_weight[2]"),
+            "{e}"
+        );
+    }
+
+    /// `[mpc] predictive_variance = true` reaches the GP model the service's planner plans on (built as the
+    /// node builds it): with the impedance held (zero rate limits) the first predicted step's velocity variance
+    /// is `b^2 Sigma_f(x_0)`, so it grows by the predictive-to-latent variance ratio at the start.
+    #[test]
+    fn predictive_variance_from_toml_reaches_the_planner() {
+        use comanip_models::{ForceModel, ForcePrediction};
+        use comanip_mpc::{Planner, PlannerInput, PlannerModel};
+        let set = comanip_mpc::builtin_gp_models().unwrap();
+        let x0 = [0.46, 0.004, -0.30];
+        let held = "[mpc.bounds]\nmass_rate = 0.0\ndamping_rate = 0.0\n";
+        let first_step_variance = |toml: &str| -> [f64; 3] {
+            let config = Config::from_toml_str(toml).unwrap();
+            let mut planner = Planner::new(PlannerModel::Gp(set.clone()), config.mpc.clone()).unwrap();
+            let plan = planner
+                .solve(&PlannerInput {
+                    pose: &x0,
+                    velocity: &[0.02, 0.0, -0.05],
+                    belief: &[0.5, 0.5],
+                    mass: &[10.0; 3],
+                    damping: &[800.0; 3],
+                })
+                .unwrap();
+            [0, 1, 2].map(|i| plan.predicted_state(0, 1).covariance[i].vel)
+        };
+        let latent = first_step_variance(held);
+        let predictive = first_step_variance(&format!("[mpc]\npredictive_variance = true\n{held}"));
+        let mut lat = ForcePrediction::zeros(3, 3);
+        let mut pred = ForcePrediction::zeros(3, 3);
+        set.modes()[0].predict_into(&x0, &mut lat);
+        set.with_predictive_variance(true).modes()[0].predict_into(&x0, &mut pred);
+        for i in 0..3 {
+            let want = pred.variance[i] / lat.variance[i];
+            let got = predictive[i] / latent[i];
+            assert!(want > 1.01, "axis {i}: x{want}");
+            assert!(
+                (got / want - 1.0).abs() < 1e-6,
+                "axis {i}: planner x{got}, model x{want}"
+            );
+        }
     }
 }
