@@ -1,43 +1,12 @@
 //! `comanip experiment contact` at one trial per condition and variant (section 6.1, Fig. 7): every effect the
 //! paper claims holds on the measured rows, and the report, figure and logs are written.
 
-use std::process::{Command, Stdio};
-
-use comanip_tests::comanip_bin;
+mod common;
 
 #[test]
 fn contact_experiment_holds_the_papers_effects() {
-    let out = tempfile::tempdir().unwrap();
-    let cell = format!("exp-contact-{}", std::process::id());
-    let result = Command::new(comanip_bin())
-        .args([
-            "--cell",
-            &cell,
-            "experiment",
-            "contact",
-            "--trials",
-            "1",
-            "--json",
-            "--out",
-        ])
-        .arg(out.path())
-        .env_remove("COMANIP_CONNECT")
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&result.stdout).expect("one JSON object");
-    let full: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.path().join("report.json")).unwrap()).unwrap();
-    for e in full["effects"].as_array().unwrap() {
-        eprintln!("{}: {} ({})", e["holds"], e["claim"], e["detail"]);
-    }
-    assert_eq!(report["experiment"], "contact");
-    assert_eq!(report["trials"], 1);
+    let run = common::run_experiment("contact", 1);
+    let (report, out) = (&run.report, &run.out);
     let rows = report["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 9, "3 conditions x 3 variants");
     for r in rows {

@@ -1,42 +1,12 @@
 //! `comanip experiment rail` at two validation trials (section 6.2, Fig. 9): the damping along the rail stays
 //! below the repeatable axes' near the rail, because of the model-variance terms, and the task completes.
 
-use std::process::{Command, Stdio};
-
-use comanip_tests::comanip_bin;
+mod common;
 
 #[test]
 fn rail_experiment_holds_the_papers_effects() {
-    let out = tempfile::tempdir().unwrap();
-    let cell = format!("exp-rail-{}", std::process::id());
-    let result = Command::new(comanip_bin())
-        .args([
-            "--cell",
-            &cell,
-            "experiment",
-            "rail",
-            "--trials",
-            "2",
-            "--json",
-            "--out",
-        ])
-        .arg(out.path())
-        .env_remove("COMANIP_CONNECT")
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    assert!(
-        result.status.success(),
-        "{}",
-        String::from_utf8_lossy(&result.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&result.stdout).expect("one JSON object");
-    let full: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.path().join("report.json")).unwrap()).unwrap();
-    for e in full["effects"].as_array().unwrap() {
-        eprintln!("{}: {} ({})", e["holds"], e["claim"], e["detail"]);
-    }
-    assert_eq!(report["experiment"], "rail");
+    let run = common::run_experiment("rail", 2);
+    let (report, out) = (&run.report, &run.out);
     let rows = report["rows"].as_array().unwrap();
     assert!(!rows.is_empty());
     for r in rows {

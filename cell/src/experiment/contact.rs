@@ -9,8 +9,8 @@ use comanip_sim::{EnvironmentConfig, Scenario};
 use super::plot::{Line, Panel, draw};
 use super::stats::{grid, mean_band, rms};
 use super::{
-    Aggregate, Check, Condition, Definition, Effect, ExperimentError, Figure, FigureInput, Metric,
-    PaperValue, ScenarioMode, Table, TeachPlan, TrialData, Variant,
+    Aggregate, Check, Condition, Definition, DemoPerson, Effect, ExperimentError, Figure, FigureInput,
+    Metric, PaperValue, ScenarioMode, Table, TeachPlan, TrialData, Variant,
 };
 
 const LOW: &str = "low-impedance";
@@ -69,7 +69,14 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
         ],
         scenario_mode: ScenarioMode::AddVariant,
         classify: Some(classify),
-        teach: TeachPlan::default(),
+        teach: TeachPlan {
+            // A person's demonstrations: a few newtons of force noise, each with its own arm, push and speed,
+            // so the fits land in the authors' regime (length scales about 0.1 m, noise variance of N^2 order)
+            // rather than millimetre length scales that interpolate one clean demonstration.
+            length_scale_min: 0.05,
+            person: DemoPerson::person_like(),
+            ..TeachPlan::default()
+        },
         run_duration_s: None,
         metrics: vec![
             Metric {

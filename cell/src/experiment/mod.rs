@@ -77,6 +77,16 @@ pub enum ExperimentError {
         /// Its conditions.
         available: String,
     },
+    /// `--variants` named a variant the experiment does not have.
+    #[error("experiment `{experiment}` has no variant `{name}`: expected one of {available}")]
+    UnknownVariant {
+        /// The experiment.
+        experiment: String,
+        /// The variant asked for.
+        name: String,
+        /// Its variants.
+        available: String,
+    },
     /// A setting of the run is out of range.
     #[error("experiment option `{key}` = {value}: {allowed}")]
     Invalid {
@@ -141,8 +151,9 @@ pub struct Condition {
     pub name: &'static str,
     /// What it changes against the others, in the paper's words.
     pub description: &'static str,
-    /// The shipped file, relative to the repository (`experiments/contact/well-damped.toml`).
-    pub file: &'static str,
+    /// The file it was loaded from: the shipped one, relative to the repository
+    /// (`experiments/contact/well-damped.toml`), or the one `--conditions-dir` named.
+    pub file: String,
     /// Its planner settings (the `model` key is replaced by each trial's fitted model).
     pub planner: comanip_planner::Config,
 }
@@ -163,7 +174,7 @@ impl Condition {
         Ok(Self {
             name,
             description,
-            file,
+            file: file.to_owned(),
             planner,
         })
     }
@@ -223,6 +234,64 @@ pub struct TeachPlan {
     pub teach_mass_kg: f64,
     /// See `teach_mass_kg`.
     pub teach_damping_ns_per_m: f64,
+    /// How the person's demonstrations vary, applied to the taught scenario only (the validation runs keep the
+    /// scenario's person).
+    pub person: DemoPerson,
+}
+
+/// How the simulated person's demonstrations differ from one another, as a person's do (paper section 5.4: the
+/// models are fitted from human-guided demonstrations): force noise of a few newtons and, per demonstration, its
+/// own arm impedance, push and speed. Each demonstration draws its factors from its own seed
+/// ([`comanip_sim::PersonVariation`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct DemoPerson {
+    /// Standard deviation of the hand-force noise while demonstrating, N (`None`: the scenario's `noise_n`).
+    pub noise_n: Option<f64>,
+    /// Relative +- of the arm stiffness and damping per demonstration (`person.variation.stiffness`).
+    pub stiffness: f64,
+    /// Relative +- of the push the person settles at (`person.variation.max_force`).
+    pub max_force: f64,
+    /// Relative +- of the demonstrating speed (`person.variation.speed`).
+    pub speed: f64,
+    /// +- shift of every waypoint but the last, m per axis (`person.variation.path_m`).
+    pub path_m: [f64; 3],
+}
+
+impl DemoPerson {
+    /// A person's demonstrations as the experiments teach them: 3 N of force noise and, per demonstration,
+    /// +-20 % arm impedance, push and speed.
+    pub fn person_like() -> Self {
+        Self {
+            noise_n: Some(3.0),
+            stiffness: 0.2,
+            max_force: 0.2,
+            speed: 0.2,
+            path_m: [0.0; 3],
+        }
+    }
+
+    /// The scenario with this person's demonstrating variation (fields left at 0 keep the scenario's).
+    pub fn apply(&self, mut scenario: Scenario) -> Scenario {
+        if let Some(n) = self.noise_n {
+            scenario.person.noise_n = n;
+        }
+        let v = &mut scenario.person.variation;
+        for (to, from) in [
+            (&mut v.stiffness, self.stiffness),
+            (&mut v.max_force, self.max_force),
+            (&mut v.speed, self.speed),
+        ] {
+            if from > 0.0 {
+                *to = from;
+            }
+        }
+        for (to, from) in v.path_m.iter_mut().zip(self.path_m) {
+            if from > 0.0 {
+                *to = from;
+            }
+        }
+        scenario
+    }
 }
 
 impl Default for TeachPlan {
@@ -237,6 +306,7 @@ impl Default for TeachPlan {
             length_scale_min: 0.0,
             teach_mass_kg: 5.0,
             teach_damping_ns_per_m: 300.0,
+            person: DemoPerson::default(),
         }
     }
 }
@@ -542,6 +612,11 @@ pub struct RunOptions {
     pub seed: u64,
     /// Run only these conditions (default: all).
     pub conditions: Option<Vec<String>>,
+    /// Run only these variants (default: all, and the `--scenario` one).
+    pub variants: Option<Vec<String>>,
+    /// `--conditions-dir DIR`: load each condition from `DIR/<condition>.toml` instead of the shipped file (to
+    /// tune a condition without rebuilding; the report names the file used).
+    pub conditions_dir: Option<PathBuf>,
     /// `--scenario FILE`: replaces the scenario or adds a variant ([`ScenarioMode`]).
     pub scenario: Option<(String, Scenario)>,
     /// Output directory.
@@ -557,6 +632,8 @@ impl RunOptions {
             trials: None,
             seed: 1,
             conditions: None,
+            variants: None,
+            conditions_dir: None,
             scenario: None,
             out_dir: PathBuf::from("out/experiment").join(name),
             max_speed: 2.0,
@@ -659,6 +736,33 @@ pub fn select(
             })
             .collect::<Result<_, _>>()?,
     };
+    let mut conditions = conditions;
+    if let Some(dir) = &options.conditions_dir {
+        for c in &mut conditions {
+            let path = dir.join(format!("{}.toml", c.name));
+            c.planner = comanip_planner::Config::load(&path).map_err(|source| ExperimentError::Config {
+                file: path.display().to_string(),
+                source,
+            })?;
+            c.file = path.display().to_string();
+        }
+    }
+    if let Some(names) = &options.variants {
+        for n in names {
+            if !variants.iter().any(|v| &v.name == n) {
+                return Err(ExperimentError::UnknownVariant {
+                    experiment: def.name.to_owned(),
+                    name: n.clone(),
+                    available: variants
+                        .iter()
+                        .map(|v| v.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                });
+            }
+        }
+        variants.retain(|v| names.contains(&v.name));
+    }
     Ok((variants, conditions))
 }
 
@@ -737,7 +841,7 @@ pub fn run(
             let mut teach_base = base_cell_options(options.max_speed);
             teach_base.driver.safe.mass_kg = def.teach.teach_mass_kg;
             teach_base.driver.safe.damping_ns_per_m = def.teach.teach_damping_ns_per_m;
-            let taught_scenario = v.scenario.clone().with_seed(seed);
+            let taught_scenario = def.teach.person.apply(v.scenario.clone().with_seed(seed));
             let settings = TeachSettings {
                 demos: def.teach.demos_per_goal,
                 duration_s: def.teach.duration_s,
@@ -855,7 +959,7 @@ mod tests {
             assert!(!def.effects.is_empty() && !def.metrics.is_empty() && !def.figures.is_empty());
             for c in &def.conditions {
                 // The shipped file is the one embedded, and `comanip run planner --config` loads it.
-                let loaded = comanip_planner::Config::load(&root.join(c.file)).unwrap();
+                let loaded = comanip_planner::Config::load(&root.join(&c.file)).unwrap();
                 assert_eq!(loaded, c.planner, "{}", c.file);
             }
             let dir = root.join("experiments").join(name);
@@ -919,5 +1023,41 @@ mod tests {
             Err(ExperimentError::UnknownCondition { .. })
         ));
         assert_ne!(run_seed(1), run_seed(2));
+    }
+
+    #[test]
+    fn variants_are_selected_and_conditions_load_from_a_directory() {
+        let def = definition("contact").unwrap();
+        let mut options = RunOptions::new("contact");
+        options.variants = Some(vec!["stiff".into()]);
+        let (variants, _) = select(&def, &options).unwrap();
+        assert_eq!(
+            variants.iter().map(|v| v.name.as_str()).collect::<Vec<_>>(),
+            ["stiff"]
+        );
+        options.variants = Some(vec!["nope".into()]);
+        assert!(matches!(
+            select(&def, &options),
+            Err(ExperimentError::UnknownVariant { .. })
+        ));
+
+        let dir = std::env::temp_dir().join(format!("comanip-conditions-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for name in ["low-impedance", "chance"] {
+            std::fs::write(dir.join(format!("{name}.toml")), "[mpc.bounds]\nmass_min = 6.0\n").unwrap();
+        }
+        options.variants = None;
+        options.conditions = Some(vec!["low-impedance".into(), "chance".into()]);
+        options.conditions_dir = Some(dir.clone());
+        let (_, conditions) = select(&def, &options).unwrap();
+        for c in &conditions {
+            assert_eq!(c.planner.mpc.bounds.mass_min, 6.0, "{}", c.name);
+            assert!(c.file.starts_with(&dir.display().to_string()), "{}", c.file);
+        }
+        // A condition missing from the directory names the file.
+        options.conditions = Some(vec!["well-damped".into()]);
+        let e = select(&def, &options).unwrap_err().to_string();
+        assert!(e.contains("well-damped.toml"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

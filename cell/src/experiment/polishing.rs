@@ -12,8 +12,8 @@ use comanip_sim::Scenario;
 use super::plot::{Line, Panel, draw};
 use super::stats::{grid, mean_band, rms};
 use super::{
-    Aggregate, Check, Condition, Definition, Effect, ExperimentError, Figure, FigureInput, Metric,
-    PaperValue, ScenarioMode, Table, TeachPlan, TrialData, Variant,
+    Aggregate, Check, Condition, Definition, DemoPerson, Effect, ExperimentError, Figure, FigureInput,
+    Metric, PaperValue, ScenarioMode, Table, TeachPlan, TrialData, Variant,
 };
 
 const HIGH: &str = "high-impedance";
@@ -77,6 +77,9 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
         classify: None,
         teach: TeachPlan {
             duration_s: 22.0,
+            // As in contact and rail: a person's demonstrations and length scales of at least 5 cm.
+            length_scale_min: 0.05,
+            person: DemoPerson::person_like(),
             ..TeachPlan::default()
         },
         run_duration_s: None,

@@ -9,8 +9,8 @@ use comanip_sim::{EnvironmentConfig, Scenario};
 use super::plot::{Line, Panel, draw};
 use super::stats::{grid, mean_band};
 use super::{
-    Aggregate, Check, Condition, Definition, Effect, ExperimentError, Figure, FigureInput, Metric,
-    PaperValue, ScenarioMode, Table, TeachPlan, TrialData, Variant,
+    Aggregate, Check, Condition, Definition, DemoPerson, Effect, ExperimentError, Figure, FigureInput,
+    Metric, PaperValue, ScenarioMode, Table, TeachPlan, TrialData, Variant,
 };
 
 const VARIANCE: &str = "model-variance";
@@ -51,6 +51,10 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
         classify: None,
         teach: TeachPlan {
             duration_s: 10.0,
+            // As in contact: a person's demonstrations (force noise, their own impedance, push and speed) and
+            // length scales of at least 5 cm, so the goal's variation along the rail shows as GP variance in y.
+            length_scale_min: 0.05,
+            person: DemoPerson::person_like(),
             ..TeachPlan::default()
         },
         run_duration_s: None,

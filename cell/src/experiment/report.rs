@@ -287,8 +287,9 @@ impl ExperimentReport {
         let _ = writeln!(
             s,
             "\n## Demonstrations and GP fits\n\nPer variant and trial: {} demonstration(s) per goal of {} s, taught at \
-             {} kg and {} Ns/m; {} GP points per goal, hinge mean on {}, length-scale floor {} m. The conditions of a \
-             trial share its model.\n",
+             {} kg and {} Ns/m; {} GP points per goal, hinge mean on {}, length-scale floor {} m. The person's demonstrations vary: \
+             force noise {}, and per demonstration +-{} % arm impedance, +-{} % push, +-{} % speed, path +-{:?} m. \
+             The conditions of a trial share its model.\n",
             t.demos_per_goal,
             t.duration_s,
             t.teach_mass_kg,
@@ -296,7 +297,14 @@ impl ExperimentReport {
             t.points,
             t.hinge_axis
                 .map_or("no axis".to_owned(), |a| ["x", "y", "z"][a.min(2)].to_owned()),
-            t.length_scale_min
+            t.length_scale_min,
+            t.person
+                .noise_n
+                .map_or("as the scenario's".to_owned(), |n| format!("{n} N sd")),
+            t.person.stiffness * 100.0,
+            t.person.max_force * 100.0,
+            t.person.speed * 100.0,
+            t.person.path_m
         );
         let _ = writeln!(
             s,

@@ -24,6 +24,12 @@ pub struct Args {
     /// Only these conditions, comma-separated (default: all).
     #[arg(long, value_delimiter = ',')]
     conditions: Option<Vec<String>>,
+    /// Only these variants, comma-separated (default: all, and the `--scenario` one).
+    #[arg(long, value_delimiter = ',')]
+    variants: Option<Vec<String>>,
+    /// Load each condition from DIR/<condition>.toml instead of the shipped file (tuning without a rebuild).
+    #[arg(long, value_name = "DIR")]
+    conditions_dir: Option<PathBuf>,
     /// Output directory (default `out/experiment/NAME`).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -41,6 +47,8 @@ pub fn run(connect: &ConnectArgs, args: &Args) -> Result<()> {
     options.trials = args.trials;
     options.seed = args.seed;
     options.conditions = args.conditions.clone();
+    options.variants = args.variants.clone();
+    options.conditions_dir = args.conditions_dir.clone();
     options.max_speed = args.max_speed;
     if let Some(out) = &args.out {
         options.out_dir = out.clone();
