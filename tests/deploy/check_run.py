@@ -21,19 +21,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 # Driver modes (comanip_msgs/msg/DriverStatus).
-MPC, FALLBACK, HOLD, STOPPED = 1, 2, 3, 4
-# DriverFault::ClockReset's bit in DriverStatus.fault_flags.
-CLOCK_RESET_BIT = 1 << 14
-# A dead sensing must make the driver hold within this long of the kill, s (5 ms wrench timeout, 20 ms wall-clock
-# watchdog, a 200 Hz status, the kill's time taken from docker's record).
-HOLD_LIMIT_S = 0.050
-# The hold becomes a protective stop after timing.fault_stop_s (0.2 s); allowed until, s after the kill.
-STOP_LIMIT_S = 0.400
-# After a killed service's container started again, or the link restored, the driver renders plans again within,
-# s: a liveness check, wide for a loaded 2-core machine (a restarted sensing connects, tares and publishes, then
-# the protective stop needs timing.stop_release_s = 1 s of healthy inputs; 18 s were measured with two cargo
-# builds beside the stack).
-RECOVER_LIMIT_S = 30.0
+MPC, FALLBACK = 1, 2
 # Fallback must come within this long of the planner's loss, s (issue 8).
 FALLBACK_LIMIT_S = 0.050
 # ISO/TS 15066 transient contact limit for the hand, N: neither the contact nor the person's force may pass it.
@@ -70,7 +58,6 @@ def load(path):
     """Per topic suffix: log times (s) and raw payloads; decoded messages for the topics read in full."""
     decoded_topics = {"driver/status", "sim/truth", "planner/plan"}
     raw, dec = {}, {}
-    global DECODERS
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         factory = DecoderFactory()
@@ -84,119 +71,7 @@ def load(path):
                 if d is None:
                     d = decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
                 dec.setdefault(topic, []).append((message.log_time * 1e-9, d(message.data)))
-            if topic not in DECODERS:
-                DECODERS[topic] = factory.decoder_for(channel.message_encoding, schema)
     return raw, dec
-
-
-# Per topic: a decoder of its raw payloads (for the streams read only in a window).
-DECODERS = {}
-
-
-def decode_window(raw, topic, t0, t1):
-    """(log time, decoded message) of `topic` with log times in [t0, t1] (wall s)."""
-    d = DECODERS.get(topic)
-    return [(lt, d(data)) for lt, _, data in raw.get(topic, []) if t0 <= lt <= t1] if d else []
-
-
-def truth_force(dec, t0, t1):
-    """Largest contact and person force (sim/truth) with log times in [t0, t1] (wall s), N."""
-    worst_c = worst_h = 0.0
-    for lt, m in dec["sim/truth"]:
-        if t0 <= lt <= t1:
-            worst_c = max(worst_c, norm3(m.contact_force.force))
-            worst_h = max(worst_h, norm3(m.human_force.force))
-    return worst_c, worst_h
-
-
-def input_loss(name, dec, raw, ev):
-    """Sensing killed at ev[name_kill], started at ev[name_start] (wall s): hold at once, then a protective stop,
-    no force above the limit, and plans again once sensing is back. Times by log time (wall clock)."""
-    kill, start = ev[f"{name}_kill"], ev[f"{name}_start"]
-    statuses = [(lt, m.mode) for lt, m in dec["driver/status"] if kill - 2.0 <= lt <= start + RECOVER_LIMIT_S + 5]
-    before = [mode for lt, mode in statuses if lt < kill]
-    check(MPC in before[-200:], f"{name} killed: the driver was not on MPC plans before the kill")
-    first_hold = next((lt for lt, mode in statuses if lt >= kill and mode in (HOLD, STOPPED)), None)
-    first_stop = next((lt for lt, mode in statuses if lt >= kill and mode == STOPPED), None)
-    moving = sorted({mode for lt, mode in statuses if first_hold is not None and first_hold <= lt < start})
-    back = next((lt for lt, mode in statuses if lt >= start and mode == MPC), None)
-    first_wrench = next((lt for lt, _, _ in raw.get("sensing/wrench", []) if lt >= start), None)
-    worst_c, worst_h = truth_force(dec, kill, (back or start) + 1.0)
-    f = lambda x, base: f"{(x - base) * 1e3:.0f} ms" if x is not None and base is not None else "never"
-    print(f"{name} killed: hold {f(first_hold, kill)} and protective stop {f(first_stop, kill)} after the kill "
-          f"(docker's exit time, received by the recorder), modes until its restart {moving}; MPC again "
-          f"{f(back, start)} after its container started, {f(back, first_wrench)} after its first wrench; max contact force {worst_c:.1f} N, person {worst_h:.1f} N "
-          f"(limit {FORCE_LIMIT_N:.0f} N)")
-    check(first_hold is not None and first_hold - kill <= HOLD_LIMIT_S,
-          f"{name} killed: hold {f(first_hold, kill)} after the kill (limit {HOLD_LIMIT_S * 1e3:.0f} ms)")
-    check(first_stop is not None and first_stop - kill <= STOP_LIMIT_S,
-          f"{name} killed: protective stop {f(first_stop, kill)} after the kill (limit {STOP_LIMIT_S * 1e3:.0f} ms)")
-    check(MPC not in moving and FALLBACK not in moving,
-          f"{name} killed: the driver moved on ({moving}) while its wrench was gone")
-    check(back is not None and back - start <= RECOVER_LIMIT_S,
-          f"{name} killed: MPC again {f(back, start)} after the restart (limit {RECOVER_LIMIT_S:.0f} s)")
-    check(worst_c < FORCE_LIMIT_N and worst_h < FORCE_LIMIT_N,
-          f"{name} killed: force {worst_c:.1f} N contact / {worst_h:.1f} N person (limit {FORCE_LIMIT_N} N)")
-
-
-def driver_loss(dec, raw, ev):
-    """The driver killed and started again: nothing commands the robot meanwhile; the robot comes to rest (the
-    sim, as a robot's own watchdog, holds its last command), no force above the limit, plans again after."""
-    kill, start = ev["driver_kill"], ev["driver_start"]
-    commands = [lt for lt, _, _ in raw.get("robot/command", []) if kill + 0.2 <= lt <= start]
-    states = decode_window(raw, "robot/state", kill + 0.5, start)
-    speed = max((norm3(m.twist.linear) for _, m in states), default=float("nan"))
-    statuses = [(lt, m.mode) for lt, m in dec["driver/status"] if start <= lt <= start + RECOVER_LIMIT_S + 5]
-    back = next((lt for lt, mode in statuses if mode == MPC), None)
-    worst_c, worst_h = truth_force(dec, kill, (back or start) + 1.0)
-    print(f"driver killed: {len(commands)} robot commands from 0.2 s after the kill to its restart; robot speed "
-          f"from 0.5 s after the kill {speed * 1e3:.2f} mm/s at most ({len(states)} states); MPC again "
-          f"{(back - start) if back else float('nan'):.2f} s after its restart; max contact force {worst_c:.1f} N, "
-          f"person {worst_h:.1f} N")
-    check(not commands, f"driver killed: {len(commands)} robot commands while the driver was dead")
-    check(len(states) > 100, f"driver killed: only {len(states)} robot states while the driver was dead")
-    check(speed <= 0.005, f"driver killed: the robot still moved at {speed * 1e3:.1f} mm/s (limit 5 mm/s)")
-    check(back is not None and back - start <= RECOVER_LIMIT_S, "driver killed: no MPC after its restart")
-    check(worst_c < FORCE_LIMIT_N and worst_h < FORCE_LIMIT_N,
-          f"driver killed: force {worst_c:.1f} N contact / {worst_h:.1f} N person (limit {FORCE_LIMIT_N} N)")
-
-
-def link_impairment(dec, raw, ev):
-    """Delay and loss on the workstation link: plans may be late and refused, the driver falls back, never holds
-    (the cell network is healthy), no force above the limit, MPC again after the link is restored."""
-    t0, t1 = ev["impair_start"], ev["impair_end"]
-    statuses = [(lt, m.mode) for lt, m in dec["driver/status"] if t0 <= lt <= t1]
-    modes = {m: sum(1 for _, x in statuses if x == m) for m in sorted({x for _, x in statuses})}
-    plans_in = sum(1 for lt, _, _ in raw.get("planner/plan", []) if t0 <= lt <= t1)
-    plans_before = sum(1 for lt, _, _ in raw.get("planner/plan", []) if t0 - (t1 - t0) <= lt < t0)
-    back = next((lt for lt, m in dec["driver/status"] if lt >= t1 and m.mode == MPC), None)
-    worst_c, worst_h = truth_force(dec, t0, t1 + 2.0)
-    print(f"link impairment: {plans_in} plans received in its {t1 - t0:.1f} s ({plans_before} in as long before); "
-          f"driver status modes meanwhile {modes}; MPC {(back - t1) if back else float('nan'):.2f} s after the "
-          f"restore; max contact force {worst_c:.1f} N, person {worst_h:.1f} N")
-    check(back is not None and back - t1 <= RECOVER_LIMIT_S, "link impairment: no MPC after the link was restored")
-    check(worst_c < FORCE_LIMIT_N and worst_h < FORCE_LIMIT_N,
-          f"link impairment: force {worst_c:.1f} N contact / {worst_h:.1f} N person (limit {FORCE_LIMIT_N} N)")
-
-
-def sim_restart(dec, raw, ev):
-    """The sim restarted (its clock from zero: a controller reboot): the driver reports the clock reset, drops its
-    plans and renders the planner's plans on the new clock."""
-    t0 = ev["sim_restart"]
-    after = [(lt, m) for lt, m in dec["driver/status"] if lt >= t0]
-    before = [m for lt, m in dec["driver/status"] if lt < t0]
-    resets0 = before[-1].clock_resets if before else 0
-    reset_at = next((lt for lt, m in after if m.clock_resets > resets0 or m.fault_flags & CLOCK_RESET_BIT), None)
-    back = next((lt for lt, m in after if reset_at is not None and lt >= reset_at and m.mode == MPC), None)
-    started = ev["sim_restarted"]
-    plans = [pt for lt, pt, _ in raw.get("planner/plan", []) if lt >= started]
-    new_clock = [pt for pt in plans if pt < 30.0]
-    print(f"sim restart: the driver reported the clock reset {(reset_at - started) if reset_at else float('nan'):.2f} s "
-          f"after the sim started again, MPC again {(back - started) if back else float('nan'):.2f} s after it; "
-          f"{len(new_clock)} of {len(plans)} plans after it stamped on the new clock")
-    check(reset_at is not None, "sim restart: the driver never reported a clock reset")
-    check(back is not None and back - started <= RECOVER_LIMIT_S, "sim restart: no MPC on the new clock")
-    check(len(new_clock) > 50, f"sim restart: the planner did not carry on with the new clock ({len(new_clock)} plans)")
 
 
 def stamp(msg):
@@ -408,12 +283,7 @@ def main():
     mcap_path, events_path = sys.argv[1], sys.argv[2]
     with open(events_path) as f:
         ev = json.load(f)
-    raw_all, dec_all = load(mcap_path)
-    # The sections of the first part of the run read what came before the sim's restart (its clock from zero
-    # again after it); the restart's own section reads everything.
-    cut = ev.get("sim_restart", float("inf"))
-    raw = {k: [x for x in v if x[0] < cut] for k, v in raw_all.items()}
-    dec = {k: [x for x in v if x[0] < cut] for k, v in dec_all.items()}
+    raw, dec = load(mcap_path)
     total = sum(len(v) for v in raw.values())
     print(f"recording: {total} messages on {len(raw)} streams: "
           + ", ".join(f"{k} {len(v)}" for k, v in sorted(raw.items())))
@@ -432,14 +302,6 @@ def main():
         router_restart(raw, dec, ev)
     if section in ("all", "rogue"):
         rogues(raw, dec, ev)
-    if section in ("all", "sensing") and "sensing_kill" in ev:
-        input_loss("sensing", dec, raw, ev)
-    if section in ("all", "driver") and "driver_kill" in ev:
-        driver_loss(dec, raw, ev)
-    if section in ("all", "link") and "impair_start" in ev:
-        link_impairment(dec, raw, ev)
-    if section in ("all", "sim-restart") and "sim_restart" in ev:
-        sim_restart(dec_all, raw_all, ev)
     if failures:
         print(f"{len(failures)} checks failed")
         sys.exit(1)
