@@ -89,8 +89,8 @@ pub fn matrix_from_pose(position: [f64; 3], orientation: [f64; 4]) -> [f64; 16] 
     m
 }
 
-/// `R^T v` for the rotation part of a column-major transform.
-fn rotate_back(m: &[f64; 16], v: [f64; 3]) -> [f64; 3] {
+/// `R^T v` for the rotation part of a column-major transform (a base-frame vector in the transform's frame).
+pub fn rotate_back(m: &[f64; 16], v: [f64; 3]) -> [f64; 3] {
     // Column c of R is m[4c..4c+3]; (R^T v)_c = column_c . v.
     std::array::from_fn(|c| m[c * 4] * v[0] + m[c * 4 + 1] * v[1] + m[c * 4 + 2] * v[2])
 }

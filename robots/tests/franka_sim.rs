@@ -22,6 +22,7 @@ use comanip_bus::{Bus, ConnectArgs};
 use comanip_protocol::msgs::{ImpedancePlan, ImpedanceStep, RobotState};
 use comanip_protocol::ros::{Header, Time, Vector3, Wrench, WrenchStamped};
 use comanip_protocol::streams;
+use comanip_robots::convert::{matrix_from_pose, rotate_back};
 
 /// A child process, killed (SIGKILL) and reaped when dropped.
 struct Proc(std::process::Child);
@@ -159,29 +160,6 @@ impl Drop for FrankaSim {
     }
 }
 
-/// `R^T v` for the unit quaternion `q` = `[x, y, z, w]`.
-fn rotate_back(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
-    let [x, y, z, w] = q;
-    let r = [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - z * w),
-            2.0 * (x * z + y * w),
-        ],
-        [
-            2.0 * (x * y + z * w),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - x * w),
-        ],
-        [
-            2.0 * (x * z - y * w),
-            2.0 * (y * z + x * w),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ];
-    std::array::from_fn(|c| r[0][c] * v[0] + r[1][c] * v[1] + r[2][c] * v[2])
-}
-
 /// Where the cell `name` writes its flight recorder.
 fn trace_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("franka-{name}-trace.csv"))
@@ -273,7 +251,10 @@ fn stand_in_sensor(
             let ns = s.header.stamp.as_nanos();
             let t0 = *start.lock().unwrap().get_or_insert(ns);
             let t = (ns - t0) as f64 * 1e-9;
-            let f = rotate_back(s.pose.orientation.to_array(), push(t));
+            let f = rotate_back(
+                &matrix_from_pose([0.0; 3], s.pose.orientation.to_array()),
+                push(t),
+            );
             let msg = WrenchStamped {
                 header: Header::new(s.header.stamp, "franka_ee"),
                 wrench: Wrench {
