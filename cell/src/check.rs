@@ -3,8 +3,10 @@
 //! The driver, sensing and the simulated robot run in one process in 1 ms lockstep, without the bus and with a
 //! simulated wall clock (1 ms per step), so a run is deterministic and independent of the machine's load. A
 //! scripted planner sends a plan every 10 ms (12 kg, 800 N s/m, zero force reference, valid for 40 ms, the
-//! stack's validity). Each fault is injected in turn into a fresh cell, 1 s after start (sensing has tared, the
-//! driver renders plans), and the run goes on for 0.8 s (1.0 s for the push, 0.6 s for the impact). External
+//! stack's validity), offered to the driver before the tick of the state it arrives with, with that state's
+//! stamp, as the driver node does. Each fault is injected in turn into a fresh cell, 1 s after start (sensing
+//! has tared, the driver renders plans), and the run goes on for 0.8 s (1.0 s for the push, 0.6 s for the
+//! impact, 2.0 s for the protective stop's release). External
 //! forces are added to the F/T reading: the simulated robot is position-controlled with a 500 N/mm servo, so a
 //! push moves it by a fraction of a millimetre and its motion is the driver's command, as on an industrial arm.
 //! A pushing body is a spring whose surface advances until its own force is reached; a robot moving into it
@@ -123,7 +125,7 @@ pub struct FaultMatrix {
 }
 
 /// The faults, by name, with their description, in the order they run.
-pub const FAULTS: [(&str, &str); 14] = [
+pub const FAULTS: [(&str, &str); 17] = [
     (
         "wrench_stamp_ahead",
         "the F/T clock runs 50 ms ahead of the robot's: hold at once, a protective stop after timing.fault_stop_s",
@@ -143,12 +145,29 @@ pub const FAULTS: [(&str, &str); 14] = [
          dropped, the driver carries on with the new clock and accepts the new plans",
     ),
     (
+        "clock_reset_late_plans",
+        "the robot clock restarts near zero while the old clock's plans of its last 100 ms are still in transit: \
+         they arrive during the new clock's first 100 ms, and one robot state from before the reset arrives late \
+         with another of them; none is rendered, the new clock's plans are",
+    ),
+    (
         "sensing_dead",
         "sensing stops publishing: the wrench goes stale on the robot clock, hold, then a protective stop",
     ),
     (
+        "stop_late_samples",
+        "sensing is dead for 0.3 s (hold, a protective stop), then back, but 8 samples in every 250 ms are late \
+         (a loaded machine: the wrench stale for 3 ticks): the stop is released after 1 s of healthy inputs, the \
+         late ticks not counted, and the plans are rendered again",
+    ),
+    (
         "planner_dead",
         "the planner stops: the last plan expires, fallback to the safe impedance",
+    ),
+    (
+        "plans_late",
+        "for 0.5 s every plan arrives 60 to 100 ms after its stamp (out of order), one in 20 lost, as on an \
+         impaired link: refused as expired, fallback; the first plan on time after it is rendered at once",
     ),
     (
         "plan_nan",
@@ -200,6 +219,11 @@ const INJECT_S: f64 = 1.0;
 const PLAN_PERIOD_STEPS: u64 = 10;
 /// The scripted planner's validity, s (the stack's `valid_for_s`).
 const PLAN_VALID_FOR_S: f64 = 0.04;
+/// Plan ids from before a clock reset start here (`clock_reset_late_plans`).
+const OLD_PLAN_IDS: u64 = 2_000_000;
+/// How long the link is impaired in `plans_late`, and sensing dead in `stop_late_samples`, s.
+const IMPAIRED_S: f64 = 0.5;
+const SENSING_DEAD_S: f64 = 0.3;
 
 fn plan_at(id: u64, stamp_ns: u64, mass: f64) -> ImpedancePlan {
     ImpedancePlan {
@@ -320,6 +344,8 @@ struct Rig {
     plan_wall_ns: Option<u64>,
     plan_id: u64,
     commands_safe: bool,
+    /// Plans on their way to the driver: the step they arrive at, and the plan.
+    in_transit: Vec<(u64, ImpedancePlan)>,
 }
 
 /// What a fault does to the cell at step `k` (1 ms steps) from injection step `k0`.
@@ -331,6 +357,10 @@ struct Injection {
     frozen_stamp: Option<u64>,
     /// Added to the robot state's stamp only (not the F/T sample's), ns.
     state_extra_ns: u64,
+    /// The robot state carries this stamp instead (a late state), ns.
+    state_stamp: Option<u64>,
+    /// The planner's plans arrive 60, 80 or 100 ms late (by plan id), one in 20 lost.
+    plans_late: bool,
     /// Added to the wrench stamp, ns.
     wrench_ahead_ns: u64,
     /// Sensing publishes nothing.
@@ -353,6 +383,7 @@ struct Tick {
     velocity: [f64; 3],
     rejects: [u64; RejectReason::COUNT],
     plans_accepted: u64,
+    active_plan_id: u64,
 }
 
 impl Rig {
@@ -379,18 +410,24 @@ impl Rig {
             plan_wall_ns: None,
             plan_id: 0,
             commands_safe: true,
+            in_transit: Vec::new(),
         })
     }
 
+    /// Offers `plan` as the node does: loaded, then judged with the stamp of the state the next tick takes;
+    /// an accepted plan restarts the wall-clock plan watchdog.
     fn offer(&mut self, plan: &ImpedancePlan, now_ns: u64, wall_ns: u64) -> Result<(), RejectReason> {
-        self.plan_wall_ns = Some(wall_ns);
-        match self.spare.load(plan, &self.config) {
+        let result = match self.spare.load(plan, &self.config) {
             Ok(()) => self.driver.offer_plan(&mut self.spare, now_ns),
             Err(reason) => {
                 self.driver.count_reject(reason, 1);
                 Err(reason)
             }
+        };
+        if result.is_ok() {
+            self.plan_wall_ns = Some(wall_ns);
         }
+        result
     }
 
     /// One step: sim, injection, sensing, the scripted planner, the driver. Returns the tool's position and
@@ -428,14 +465,30 @@ impl Rig {
                 self.states_since_wrench = 0;
             }
         }
+        let state_stamp = inj.state_stamp.unwrap_or(stamp + inj.state_extra_ns);
         if !inj.planner_dead && out.step.is_multiple_of(PLAN_PERIOD_STEPS) {
             self.plan_id += 1;
             let plan = plan_at(self.plan_id, stamp, 12.0);
-            let _ = self.offer(&plan, stamp, wall);
+            if !inj.plans_late {
+                self.in_transit.push((out.step, plan));
+            } else if !self.plan_id.is_multiple_of(20) {
+                self.in_transit
+                    .push((out.step + 60 + 20 * (self.plan_id % 3), plan));
+            }
+        }
+        // Every plan due this step, in the order sent (the node's mailbox would keep only the newest arrival).
+        let mut k = 0;
+        while k < self.in_transit.len() {
+            if self.in_transit[k].0 <= out.step {
+                let (_, plan) = self.in_transit.remove(k);
+                let _ = self.offer(&plan, state_stamp, wall);
+            } else {
+                k += 1;
+            }
         }
         self.states_since_wrench += 1;
         let state = StateInput {
-            stamp_ns: stamp + inj.state_extra_ns,
+            stamp_ns: state_stamp,
             position: r.position,
             orientation: r.orientation,
             linear_velocity: r.linear_velocity,
@@ -470,6 +523,7 @@ impl Rig {
             velocity: self.command.linear_velocity,
             rejects: s.reject_counts,
             plans_accepted: s.plans_accepted,
+            active_plan_id: s.active_plan_id,
         }
     }
 }
@@ -501,6 +555,7 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
     let after = match name {
         "impact_300n" => 0.6,
         "push_150n" => 1.0,
+        "stop_late_samples" => 2.0,
         _ => 0.8,
     };
     let total = k0 + steps(after);
@@ -563,8 +618,20 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
                 "state_stamp_future" if k == k0 + 1 => inj.state_extra_ns = 1_000_000 * MS,
                 // The clock restarts at 1 ms.
                 "clock_reset" => inj.stamp = Some(-((k0 * MS) as i64)),
+                "clock_reset_late_plans" => {
+                    inj.stamp = Some(-((k0 * MS) as i64));
+                    // The late state from before the reset (stamped 1 ms before the old clock's last).
+                    if k == k0 + 55 {
+                        inj.state_stamp = Some((k0 - 1) * MS);
+                    }
+                }
                 "sensing_dead" => inj.sensing_dead = true,
+                "stop_late_samples" => {
+                    let back = k0 + steps(SENSING_DEAD_S);
+                    inj.sensing_dead = k <= back || (k - back) % 250 < 8;
+                }
                 "planner_dead" => inj.planner_dead = true,
+                "plans_late" => inj.plans_late = k <= k0 + steps(IMPAIRED_S),
                 _ => {}
             }
             if let Some(p) = pusher.as_mut() {
@@ -572,6 +639,16 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
             }
         }
         let now = k * MS;
+        if name == "clock_reset_late_plans" && active && k == k0 + 1 {
+            // The old clock's plans of its last 100 ms (stamped up to 3 ms ahead of it, the planner's
+            // lookahead), each arriving 5 ms into a 10 ms slot of the new clock; the last one with the late
+            // state.
+            for j in 0..10 {
+                let stamp = (k0 - 87 + 10 * j) * MS;
+                let at = if j == 9 { k0 + 55 } else { k0 + 5 + 10 * j };
+                rig.in_transit.push((at, plan_at(OLD_PLAN_IDS + j, stamp, 12.0)));
+            }
+        }
         if active && k == k0 + 1 {
             match name {
                 "plan_nan" => {
@@ -664,7 +741,7 @@ fn run_fault(name: &str, options: &CheckOptions) -> Result<Run, CheckError> {
     {
         external = external.map(|(i, by)| (i.saturating_sub(at), by));
     }
-    if name == "clock_reset" {
+    if name == "clock_reset" || name == "clock_reset_late_plans" {
         let s = rig.driver.snapshot();
         notes = format!(
             "{} clock resets, {} plans accepted after the reset",
@@ -805,7 +882,7 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
                 DriverMode::Mpc,
                 quasi_static,
             ),
-            "clock_reset" => (
+            "clock_reset" | "clock_reset_late_plans" => (
                 first(ticks, 0, has(fault::CLOCK_RESET)),
                 "clock_reset".into(),
                 1.0,
@@ -817,6 +894,20 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
                 "wrench_stale".into(),
                 ms(t.wrench_timeout_s) + 2.0,
                 DriverMode::Stopped,
+                quasi_static,
+            ),
+            "stop_late_samples" => (
+                first(ticks, 0, has(fault::WRENCH_STALE)),
+                "wrench_stale, then protective_stop".into(),
+                ms(t.wrench_timeout_s) + 2.0,
+                DriverMode::Mpc,
+                quasi_static,
+            ),
+            "plans_late" => (
+                first(ticks, 0, |k| k.mode == DriverMode::Fallback),
+                "plan_rejected: expired (fallback)".into(),
+                ms(PLAN_VALID_FOR_S) + 2.0,
+                DriverMode::Mpc,
                 quasi_static,
             ),
             "planner_dead" => (
@@ -944,6 +1035,71 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
         "clock_reset" => {
             let accepted = ticks.last().map_or(0, |k| k.plans_accepted) - run.before.plans_accepted;
             extra_ok = accepted > 10;
+        }
+        "clock_reset_late_plans" => {
+            // No plan from before the reset rendered, and the new clock's plans rendered to the end.
+            let old_rendered = ticks
+                .iter()
+                .filter(|k| k.mode == DriverMode::Mpc && k.active_plan_id >= OLD_PLAN_IDS)
+                .count();
+            let refused = ticks
+                .last()
+                .map_or(0, |k| k.rejects[RejectReason::BeforeReset.index()])
+                - run.before.rejects[RejectReason::BeforeReset.index()];
+            let accepted = ticks.last().map_or(0, |k| k.plans_accepted) - run.before.plans_accepted;
+            let late_state = steps(0.055) as usize - 1;
+            let back = first(ticks, late_state + 1, |k| k.mode == DriverMode::Mpc);
+            notes.push_str(&format!(
+                "; {refused} plans refused as from before the reset, {old_rendered} ticks rendering one; MPC \
+                 {} ms after the late state",
+                back.map_or(f64::NAN, |b| (b - late_state) as f64)
+            ));
+            extra_ok = old_rendered == 0
+                && refused >= 10
+                && accepted > 60
+                && back.is_some_and(|b| b - late_state <= 2);
+        }
+        "stop_late_samples" => {
+            // A stop, released: the plans rendered again within the release time (plus one plan period) of
+            // sensing's return, the late ticks not counted.
+            let back_at = steps(SENSING_DEAD_S) as usize;
+            let stopped = ticks.iter().any(|k| k.mode == DriverMode::Stopped);
+            let resumed = first(ticks, back_at, |k| k.mode == DriverMode::Mpc);
+            let late = ticks[back_at.min(ticks.len())..]
+                .iter()
+                .filter(|k| k.faults & fault::WRENCH_STALE != 0)
+                .count();
+            notes = format!(
+                "stopped: {stopped}; {late} ticks with a stale wrench after sensing came back; plans again {} ms \
+                 after it",
+                resumed.map_or(f64::NAN, |r| (r - back_at) as f64)
+            );
+            let limit = ms(t.stop_release_s) + 60.0;
+            extra_ok = stopped && resumed.is_some_and(|r| ((r - back_at) as f64) <= limit);
+        }
+        "plans_late" => {
+            // Nothing accepted while the plans are late, never a plan rendered past its validity, the first
+            // plan on time rendered at once.
+            let impaired = steps(IMPAIRED_S) as usize;
+            let accepted_late =
+                ticks[impaired.min(ticks.len()) - 1].plans_accepted - run.before.plans_accepted;
+            let rendered_late = ticks[50..impaired.min(ticks.len())]
+                .iter()
+                .filter(|k| k.mode == DriverMode::Mpc)
+                .count();
+            let back = first(ticks, impaired, |k| k.mode == DriverMode::Mpc);
+            let expired = ticks
+                .last()
+                .map_or(0, |k| k.rejects[RejectReason::Expired.index()])
+                - run.before.rejects[RejectReason::Expired.index()];
+            notes = format!(
+                "{expired} plans refused as expired; {accepted_late} accepted and {rendered_late} ticks on MPC \
+                 while late; MPC {} ms after the link is back",
+                back.map_or(f64::NAN, |b| (b - impaired) as f64)
+            );
+            extra_ok = accepted_late == 0
+                && rendered_late == 0
+                && back.is_some_and(|b| b - impaired <= PLAN_PERIOD_STEPS as usize);
         }
         "plan_nan" | "plan_outside_envelope" | "plan_expired" | "malformed_flood" | "payload_1gib" => {
             // The active plan goes on: never out of MPC.

@@ -49,8 +49,11 @@ fn every_fault_is_detected_within_its_limit_with_the_documented_final_mode() {
         ("wrench_silent", "stopped"),
         ("state_stamp_future", "mpc"),
         ("clock_reset", "mpc"),
+        ("clock_reset_late_plans", "mpc"),
         ("sensing_dead", "stopped"),
+        ("stop_late_samples", "mpc"),
         ("planner_dead", "fallback"),
+        ("plans_late", "mpc"),
         ("plan_nan", "mpc"),
         ("plan_outside_envelope", "mpc"),
         ("plan_expired", "mpc"),
@@ -67,6 +70,19 @@ fn every_fault_is_detected_within_its_limit_with_the_documented_final_mode() {
     assert!(push.peak_force_n > 140.0 && push.peak_force_n < 280.0, "{push:?}");
     let impact = by_name("impact_300n");
     assert!(impact.peak_force_n > 280.0, "{impact:?}");
+    // The sequences that once kept the driver off MPC for good while fresh plans arrived: none of the old
+    // clock's plans rendered after a reset, a stop released despite brief late samples, late plans refused.
+    for name in ["clock_reset_late_plans", "stop_late_samples", "plans_late"] {
+        let f = by_name(name);
+        assert!(f.passed, "{name}: {}", f.notes);
+    }
+    assert!(
+        by_name("clock_reset_late_plans")
+            .notes
+            .contains(", 0 ticks rendering one"),
+        "{}",
+        by_name("clock_reset_late_plans").notes
+    );
     // The JSON the CLI prints has the shape.
     let json = serde_json::to_value(&matrix).expect("json");
     for f in json["faults"].as_array().expect("faults") {

@@ -256,8 +256,9 @@ pub struct Timing {
     /// The wall-clock watchdog of the wrench: no new wrench for this long while robot states keep arriving (two
     /// or more since the last wrench) holds, whatever the stamps say, s. Default 0.02; in (0, 5].
     pub wrench_silent_s: f64,
-    /// The wall-clock watchdog of the plan: no plan for this long drops the plan being rendered (fallback),
-    /// whatever its validity on the robot clock says, s. Default 0.5; in (0, 60].
+    /// The wall-clock watchdog of the plan: no accepted plan for this long drops the plan being rendered
+    /// (fallback), whatever its validity on the robot clock says (refused plans do not renew it), s. Default 0.5;
+    /// in (0, 60].
     pub plan_silent_s: f64,
     /// A robot state stamped further ahead of the previous one than this plus the wall time between them is a
     /// clock fault: it does not advance the driver's clock (hold) unless `clock_confirm_ticks` states in a row
@@ -266,13 +267,23 @@ pub struct Timing {
     /// Consecutive states on a jumped-ahead clock that make it the new robot clock (a reset). Default 3; in
     /// [1, 1000].
     pub clock_confirm_ticks: u32,
+    /// After a robot clock reset, how late in transport a plan or state from before it may still arrive, s: for
+    /// this long on the new clock a plan stamped from this long before the old clock's newest stamp to
+    /// `plan.future_tolerance_s` after it is refused (`before_clock_reset`), and a state stamped within this long
+    /// before it does not move the clock (a late state of the old clock, never the start of a new one). After a
+    /// jump ahead, plans stamped at or before the old clock's newest stamp plus the tolerance are refused for
+    /// good. A jump back of less than twice this plus the tolerance refuses the new clock's first plans too (at
+    /// most this long of fallback). Default 0.5; in [0, 60].
+    pub reset_window_s: f64,
     /// A hold for an input fault (wrench stale, silent, invalid or stamped ahead; a state invalid or stamped in
     /// the future) that lasts this long becomes a protective stop, s (robot clock; wall clock while the robot
     /// clock stands still). Default 0.2; in (0, 60].
     pub fault_stop_s: f64,
-    /// A protective stop is released once the inputs are healthy and the force below the quasi-static limit for
-    /// this long (timed as `fault_stop_s`); the driver then restarts in fallback, every earlier plan dropped, s.
-    /// Default 1; in (0, 600].
+    /// A protective stop is released once the inputs have been healthy and the force below the quasi-static
+    /// limit for this long (timed as `fault_stop_s`, counted over healthy ticks); the driver then restarts in
+    /// fallback, every earlier plan dropped, s. An input fault shorter than `fault_stop_s` (a late sample on a
+    /// loaded machine, which would only hold a running driver) pauses the count; one as long as `fault_stop_s`
+    /// (which would stop a running driver), or a force above a limit, starts it again. Default 1; in (0, 600].
     pub stop_release_s: f64,
 }
 
@@ -291,6 +302,7 @@ impl Default for Timing {
             plan_silent_s: 0.5,
             max_clock_jump_s: 0.5,
             clock_confirm_ticks: 3,
+            reset_window_s: 0.5,
             fault_stop_s: 0.2,
             stop_release_s: 1.0,
         }
@@ -491,6 +503,7 @@ impl Config {
                 range: "in [1, 1000]".into(),
             });
         }
+        closed("timing.reset_window_s", t.reset_window_s, 0.0, 60.0)?;
         open_closed("timing.fault_stop_s", t.fault_stop_s, 60.0)?;
         open_closed("timing.stop_release_s", t.stop_release_s, 600.0)?;
         self.force_limits.validate(&self.bounds, &self.limits)?;

@@ -95,7 +95,7 @@ pub mod fault {
     pub const STATE_STAMP_FUTURE: u32 = bit(DriverFault::StateStampFuture);
     /// The robot clock was reset: every plan dropped.
     pub const CLOCK_RESET: u32 = bit(DriverFault::ClockReset);
-    /// No plan for `timing.plan_silent_s` of wall time: the plan was dropped.
+    /// No accepted plan for `timing.plan_silent_s` of wall time: the plan was dropped.
     pub const PLAN_SILENT: u32 = bit(DriverFault::PlanSilent);
     /// The measured force is above the quasi-static limit: compliant.
     pub const FORCE_QUASI_STATIC: u32 = bit(DriverFault::ForceQuasiStatic);
@@ -129,7 +129,7 @@ pub struct InputWatch {
     pub wrench_age_s: Option<f64>,
     /// Robot states that arrived since the newest wrench, this one included.
     pub states_since_wrench: u32,
-    /// Wall time since the newest plan arrived, s (`None`: none yet, or unknown).
+    /// Wall time since the newest plan was accepted ([`Driver::offer_plan`]), s (`None`: none yet, or unknown).
     pub plan_age_s: Option<f64>,
 }
 
@@ -241,10 +241,25 @@ struct PendingClock {
 enum ClockVerdict {
     /// On the clock (or a small step back: dt 0).
     Normal,
-    /// Too far ahead, not (yet) confirmed: the clock does not advance.
+    /// Too far ahead, not (yet) confirmed, or a late state of the clock before the last reset: the clock does
+    /// not advance.
     Future,
     /// A jump back, or a confirmed jump ahead: the clock restarts at this stamp.
     Reset,
+}
+
+/// The last robot clock reset, for what is still in transport from before it (`timing.reset_window_s`).
+#[derive(Debug, Clone, Copy)]
+struct LastReset {
+    /// The newest stamp of the old clock, ns.
+    old_ns: u64,
+    /// The first stamp of the new clock, ns.
+    new_ns: u64,
+    /// Plans stamped in `[plans_from_ns, plans_to_ns]` are from the old clock while the new one is at most at
+    /// `until_ns`.
+    plans_from_ns: u64,
+    plans_to_ns: u64,
+    until_ns: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -265,6 +280,8 @@ pub struct Driver {
     initialised: bool,
     /// A stale robot state stopped the driver; the next valid state restarts it.
     resuming: bool,
+    /// The robot clock was reset: the restart takes the measured pose and velocity, whatever the gap.
+    restart_measured: bool,
     last_now_ns: u64,
     position: V3,
     orientation: Quat,
@@ -280,6 +297,7 @@ pub struct Driver {
     /// Interval of the last tick that advanced the clock, s (a state stamped in the future integrates this).
     last_dt: f64,
     pending_clock: Option<PendingClock>,
+    last_reset: Option<LastReset>,
     compliant_mass: [f64; 6],
     compliant_damping: [f64; 6],
     /// Above the quasi-static limit: compliant until the force has stayed low for `force_limits.release_s`.
@@ -356,6 +374,7 @@ impl Driver {
             safe_damping,
             initialised: false,
             resuming: false,
+            restart_measured: false,
             last_now_ns: 0,
             position: [0.0; 3],
             orientation: [0.0, 0.0, 0.0, 1.0],
@@ -368,6 +387,7 @@ impl Driver {
             last_good: None,
             last_dt: 0.001,
             pending_clock: None,
+            last_reset: None,
             compliant_mass: [
                 config.force_limits.compliant_mass_kg,
                 config.force_limits.compliant_mass_kg,
@@ -472,13 +492,38 @@ impl Driver {
         }
     }
 
-    /// Offers a plan loaded with [`PlanBuffer::load`]; checks it against the robot clock `now_ns` (not in the
-    /// future beyond the tolerance, not expired, not older than the active plan). On acceptance the buffers are
-    /// swapped: `plan` then holds the previous plan's storage, for reuse. Allocates nothing.
+    /// The robot clock a plan offered with the state stamped `stamp_ns` is judged by: that stamp while it lies
+    /// on the driver's clock (not behind it, at most `timing.max_dt_s` ahead: the state the next tick takes),
+    /// else the driver's clock itself. A state stamped in the future, a late one from before a reset, or the
+    /// first of a new clock (which the next tick classifies) must not let in a plan on its clock.
+    fn plan_clock_ns(&self, stamp_ns: u64) -> u64 {
+        if !self.initialised {
+            return stamp_ns;
+        }
+        let last = self.last_now_ns;
+        let max_dt_ns = (self.config.timing.max_dt_s * 1e9) as u64;
+        if stamp_ns >= last && stamp_ns - last <= max_dt_ns {
+            stamp_ns
+        } else {
+            last
+        }
+    }
+
+    /// Offers a plan loaded with [`PlanBuffer::load`], with the stamp of the robot state the next tick takes
+    /// (`now_ns`); checks it against the driver's robot clock ([`Driver::tick`]: a stamp that is not on it does
+    /// not count): not in the future beyond the tolerance, not expired, not from before the last clock reset
+    /// (`timing.reset_window_s`), not older than the active plan. On acceptance the buffers are swapped: `plan`
+    /// then holds the previous plan's storage, for reuse. Allocates nothing.
     pub fn offer_plan(&mut self, plan: &mut Box<PlanBuffer>, now_ns: u64) -> Result<(), RejectReason> {
         let tolerance_ns = (self.config.plan.future_tolerance_s * 1e9) as u64;
+        let now_ns = self.plan_clock_ns(now_ns);
+        let before_reset = self
+            .last_reset
+            .is_some_and(|r| now_ns <= r.until_ns && (r.plans_from_ns..=r.plans_to_ns).contains(&plan.t0_ns));
         let verdict = if plan.len == 0 {
             Err(RejectReason::NoSteps)
+        } else if before_reset {
+            Err(RejectReason::BeforeReset)
         } else if plan.t0_ns > now_ns.saturating_add(tolerance_ns) {
             Err(RejectReason::Future)
         } else if !plan.valid_at(now_ns) {
@@ -561,9 +606,14 @@ impl Driver {
     /// has kept tracking the last command, so the last commanded velocity is kept and the command stays
     /// continuous (no step beyond the acceleration limit). After a longer gap, or on the first state, the
     /// measured velocity within the speed limits: the robot's own motion, whatever it did without commands.
+    ///
+    /// After a clock reset it always restarts from the measured pose and velocity: the robot restarted, whatever
+    /// it was commanded before.
     fn restart(&mut self, state: &StateInput) {
         let now = state.stamp_ns;
+        let after_reset = std::mem::take(&mut self.restart_measured);
         let short_gap = self.initialised
+            && !after_reset
             && now >= self.last_now_ns
             && (now - self.last_now_ns) as f64 * 1e-9 <= self.config.timing.max_dt_s;
         if short_gap && norm(sub(state.position, self.position)) <= RESUME_TOLERANCE_M {
@@ -603,6 +653,34 @@ impl Driver {
         self.tick_watched(state, wrench, &InputWatch::NONE)
     }
 
+    /// What a reset from the old clock's newest stamp `old_ns` to the new clock's first `new_ns` leaves in
+    /// transport. After a jump back, the old clock's plans of the last `timing.reset_window_s` (and up to the
+    /// future tolerance after it) for that long on the new clock; a plan delayed longer than that would have
+    /// to be valid on the new clock's stamps to pass. After a jump ahead, every plan up to the old clock's end
+    /// (the new clock's own plans lie after it).
+    fn reset_record(&self, old_ns: u64, new_ns: u64) -> LastReset {
+        let window_ns = (self.config.timing.reset_window_s * 1e9) as u64;
+        let tolerance_ns = (self.config.plan.future_tolerance_s * 1e9) as u64;
+        let plans_to_ns = old_ns.saturating_add(tolerance_ns);
+        if new_ns < old_ns {
+            LastReset {
+                old_ns,
+                new_ns,
+                plans_from_ns: old_ns.saturating_sub(window_ns),
+                plans_to_ns,
+                until_ns: new_ns.saturating_add(window_ns),
+            }
+        } else {
+            LastReset {
+                old_ns,
+                new_ns,
+                plans_from_ns: 0,
+                plans_to_ns,
+                until_ns: u64::MAX,
+            }
+        }
+    }
+
     /// How `stamp` relates to the robot clock (the newest stamp that advanced it); keeps track of a clock that
     /// jumped ahead until the following states confirm or refute it.
     fn classify_clock(&mut self, stamp: u64, watch: &InputWatch) -> ClockVerdict {
@@ -612,12 +690,25 @@ impl Driver {
         let t = &self.config.timing;
         let last = self.last_now_ns;
         let back_ns = (t.max_dt_s * 1e9) as u64;
+        let gap = watch.state_gap_s.unwrap_or(0.0).max(0.0);
+        let allowance = ((t.max_clock_jump_s + gap) * 1e9) as u64;
+        let off_clock = stamp.saturating_add(back_ns) < last || stamp > last.saturating_add(allowance);
+        // A state from before the last reset, late in transport: on neither side is it a new clock (one late
+        // state would otherwise reset a clock that jumped ahead back to the old one, and a few in a row confirm
+        // the old clock as "jumped ahead" of one that jumped back).
+        let window_ns = (t.reset_window_s * 1e9) as u64;
+        if off_clock
+            && let Some(r) = self.last_reset
+            && last <= r.new_ns.saturating_add(window_ns)
+            && stamp <= r.old_ns
+            && stamp.saturating_add(window_ns) >= r.old_ns
+        {
+            return ClockVerdict::Future;
+        }
         if stamp.saturating_add(back_ns) < last {
             self.pending_clock = None;
             return ClockVerdict::Reset;
         }
-        let gap = watch.state_gap_s.unwrap_or(0.0).max(0.0);
-        let allowance = ((t.max_clock_jump_s + gap) * 1e9) as u64;
         // After the robot state went stale the robot may have run on for any time: the restart takes its clock.
         if self.resuming || stamp <= last.saturating_add(allowance) {
             self.pending_clock = None;
@@ -647,8 +738,12 @@ impl Driver {
     /// Order of precedence: a measured force above the quasi-static limit makes the driver compliant (zero
     /// force reference, the compliant impedance at once) whenever it has a wrench to render; a protective stop
     /// (latched by a force above the transient limit, or by an input-fault hold lasting `timing.fault_stop_s`)
-    /// brakes and holds; an input fault (wrench stale, silent, stamped ahead or invalid, state invalid or
-    /// stamped in the future) holds; otherwise the plan's step, or the fallback ramp.
+    /// brakes and holds; an input fault (wrench stale, silent, stamped ahead or invalid, state invalid, stamped
+    /// in the future or late from before a clock reset) holds; otherwise the plan's step, or the fallback ramp.
+    ///
+    /// A stop is released after `timing.stop_release_s` of healthy inputs: input faults shorter than
+    /// `timing.fault_stop_s` pause that count, longer ones and force events start it again. Nothing else
+    /// latches: once the inputs are healthy, the first plan valid on the driver's clock is rendered.
     ///
     /// `None` only when the driver has never seen a valid state (nothing to hold): send nothing.
     pub fn tick_watched(
@@ -688,8 +783,10 @@ impl Driver {
                 self.snapshot.clock_resets += 1;
                 self.drop_plan();
                 self.pending_clock = None;
+                self.last_reset = Some(self.reset_record(self.last_now_ns, stamp));
                 self.last_now_ns = stamp;
                 self.resuming = true;
+                self.restart_measured = true;
             }
         }
         let future = verdict == ClockVerdict::Future;
@@ -842,16 +939,19 @@ impl Driver {
             self.hold_time_s = 0.0;
         }
         if self.stopped {
-            let healthy = !input_fault && !self.compliant && faults & fault::FORCE_TRANSIENT == 0;
-            if healthy {
+            // The release counts healthy time. A force above a limit, or an input fault as long as one that
+            // stops a running driver, starts it again; a shorter input fault (a late sample on a loaded
+            // machine, which would only hold a running driver for as long) pauses it, so faults too brief to
+            // stop the driver cannot keep it stopped for good.
+            if self.compliant || faults & fault::FORCE_TRANSIENT != 0 || self.hold_time_s >= fault_stop_s {
+                self.stop_healthy_s = 0.0;
+            } else if !input_fault {
                 self.stop_healthy_s += timer_dt;
                 if self.stop_healthy_s >= stop_release_s {
                     self.stopped = false;
                     self.stop_healthy_s = 0.0;
                     self.drop_plan();
                 }
-            } else {
-                self.stop_healthy_s = 0.0;
             }
         }
         if self.stopped {

@@ -5,9 +5,10 @@
 //! `k = floor((now - t0) / step_dt)`, integrated semi-implicitly (eq. 5) into the commanded pose and twist.
 //! Around that law it enforces: fallback to a safe impedance along a smooth ramp when the plan expires, hold
 //! when the wrench is stale, stamped ahead of the robot clock, silent on the wall clock or invalid, and a
-//! protective stop when such a hold lasts; stop when the robot state is stale; a robot clock that jumps back
-//! drops every plan and carries on with the new clock, a state stamped far in the future does not move the
-//! clock; per-body-region force limits (ISO/TS 15066 Annex A): compliant above the quasi-static limit, a
+//! protective stop when such a hold lasts (released after a time of healthy inputs); stop when the robot state
+//! is stale; a robot clock that jumps back drops every plan and carries on with the new clock, refusing the
+//! plans and states from before it still in transport, a state stamped far in the future does not move the
+//! clock; plans are judged on the driver's own clock; per-body-region force limits (ISO/TS 15066 Annex A): compliant above the quasi-static limit, a
 //! protective stop above the transient one; limits on force reference, velocity, acceleration, workspace and
 //! gain rates; refusal of bad plans with the reason counted, and [`check_envelope`]: the planner's bounds
 //! within the driver's.

@@ -507,9 +507,12 @@ fn control_loop(
         if let Ok(mut mail) = plans.try_lock() {
             if mail.fresh {
                 mail.fresh = false;
-                plan_at = Some(compute_start);
-                // A refused plan is counted inside the core.
-                let _ = driver.offer_plan(&mut mail.buffer, state.stamp_ns);
+                // A refused plan is counted inside the core. The plan watchdog times the plan being rendered,
+                // so only an accepted one restarts it: refused plans arriving (older, from before a reset) must
+                // not keep a plan alive that nothing renews.
+                if driver.offer_plan(&mut mail.buffer, state.stamp_ns).is_ok() {
+                    plan_at = Some(compute_start);
+                }
             }
             for (reason, count) in RejectReason::ALL.iter().zip(mail.rejects.iter_mut()) {
                 if *count > 0 {

@@ -41,11 +41,14 @@ pub enum RejectReason {
     Expired,
     /// Its stamp is older than the active plan's.
     Older,
+    /// Its stamp lies on the robot clock from before the last reset (`timing.reset_window_s`): made before the
+    /// reset, late in transport.
+    BeforeReset,
 }
 
 impl RejectReason {
     /// Every reason, in slot order.
-    pub const ALL: [RejectReason; 11] = [
+    pub const ALL: [RejectReason; 12] = [
         Self::Decode,
         Self::NonFinite,
         Self::NoSteps,
@@ -57,6 +60,7 @@ impl RejectReason {
         Self::Future,
         Self::Expired,
         Self::Older,
+        Self::BeforeReset,
     ];
     /// Number of reasons.
     pub const COUNT: usize = Self::ALL.len();
@@ -75,6 +79,7 @@ impl RejectReason {
             Self::Future => "stamp_in_future",
             Self::Expired => "expired",
             Self::Older => "older_than_active",
+            Self::BeforeReset => "before_clock_reset",
         }
     }
 

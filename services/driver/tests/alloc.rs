@@ -1,5 +1,7 @@
 //! A counting allocator proves that `Driver::tick`, `PlanBuffer::load` and `Driver::offer_plan` allocate nothing.
 
+mod common;
+
 use comanip_driver::{Config, Driver, PlanBuffer, StateInput, WrenchInput};
 use comanip_protocol::msgs::{ImpedancePlan, ImpedanceStep};
 use comanip_protocol::ros::{Time, Wrench};
@@ -73,20 +75,7 @@ fn the_safety_paths_allocate_nothing() {
     let config = Config::default();
     let mut driver = Driver::new(&config);
     let mut spare = PlanBuffer::boxed();
-    let mut plan = ImpedancePlan {
-        plan_id: 1,
-        step_dt: 0.05,
-        valid_for: 0.04,
-        steps: vec![
-            ImpedanceStep {
-                mass: [12.0, 12.0, 12.0, 0.5, 0.5, 0.5],
-                damping: [800.0, 800.0, 800.0, 20.0, 20.0, 20.0],
-                ..ImpedanceStep::default()
-            };
-            5
-        ],
-        ..ImpedancePlan::default()
-    };
+    let mut plan = common::test_plan(1, 0, 5);
     let mut position = [0.7, 0.0, 0.5];
     let mut seen = 0u32;
     let before = comanip_alloc_counter::this_thread();

@@ -258,6 +258,7 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
             &names,
             stamp,
             ns(config.max_belief_age_s),
+            ns(config.max_lookahead_s),
             &mut belief_now,
         ) {
             counters.uniform_belief += 1;
@@ -342,8 +343,16 @@ pub fn run_counted(bus: &Bus, config: &Config, shutdown: &Shutdown) -> Result<Pl
 }
 
 /// The belief in the planner's mode order from the latest belief message; the uniform belief (and `false`) when
-/// there is none, it is older than `max_age_ns` at `stamp`, or its modes are not the planner's.
-fn belief_for(msg: &Option<Belief>, names: &[String], stamp: u64, max_age_ns: u64, out: &mut [f64]) -> bool {
+/// there is none, it is older than `max_age_ns` at `stamp` or stamped more than `max_ahead_ns` after it (a
+/// belief on the clock from before a reset), or its modes are not the planner's.
+fn belief_for(
+    msg: &Option<Belief>,
+    names: &[String],
+    stamp: u64,
+    max_age_ns: u64,
+    max_ahead_ns: u64,
+    out: &mut [f64],
+) -> bool {
     let uniform = |out: &mut [f64]| {
         let p = 1.0 / out.len() as f64;
         out.iter_mut().for_each(|b| *b = p);
@@ -352,7 +361,8 @@ fn belief_for(msg: &Option<Belief>, names: &[String], stamp: u64, max_age_ns: u6
     let Some(b) = msg else {
         return uniform(out);
     };
-    if stamp.saturating_sub(b.header.stamp.as_nanos()) > max_age_ns {
+    let t = b.header.stamp.as_nanos();
+    if stamp.saturating_sub(t) > max_age_ns || t > stamp.saturating_add(max_ahead_ns) {
         return uniform(out);
     }
     for (o, name) in out.iter_mut().zip(names) {
@@ -394,6 +404,7 @@ mod tests {
             &names,
             100,
             10,
+            10,
             &mut out
         ));
         assert_eq!(out, [0.2, 0.8]);
@@ -403,17 +414,47 @@ mod tests {
             &names,
             100,
             10,
+            10,
             &mut out
         ));
         assert_eq!(out, [0.5, 0.5]);
-        assert!(!belief_for(&None, &names, 100, 10, &mut out));
+        assert!(!belief_for(&None, &names, 100, 10, 10, &mut out));
         assert!(!belief_for(
             &belief(100, &["a", "c"], &[0.8, 0.2]),
             &names,
             100,
             10,
+            10,
             &mut out
         ));
         assert_eq!(out, [0.5, 0.5]);
+    }
+
+    #[test]
+    fn a_belief_from_before_a_clock_reset_is_not_fresh() {
+        let names = vec!["a".to_string(), "b".to_string()];
+        let mut out = [0.0; 2];
+        // The robot clock restarted near zero; intent's last belief is stamped on the old clock, far ahead.
+        let old = belief(1_000_000_000_000, &["a", "b"], &[0.9, 0.1]);
+        assert!(!belief_for(
+            &old,
+            &names,
+            5_000_000,
+            50_000_000,
+            100_000_000,
+            &mut out
+        ));
+        assert_eq!(out, [0.5, 0.5]);
+        // One stamped a little after the state (the wrench it came from is newer) is fresh.
+        let newer = belief(5_500_000, &["a", "b"], &[0.9, 0.1]);
+        assert!(belief_for(
+            &newer,
+            &names,
+            5_000_000,
+            50_000_000,
+            100_000_000,
+            &mut out
+        ));
+        assert_eq!(out, [0.9, 0.1]);
     }
 }
