@@ -221,8 +221,9 @@ const PLAN_PERIOD_STEPS: u64 = 10;
 const PLAN_VALID_FOR_S: f64 = 0.04;
 /// Plan ids from before a clock reset start here (`clock_reset_late_plans`).
 const OLD_PLAN_IDS: u64 = 2_000_000;
-/// How long the link is impaired in `plans_late`, and sensing dead in `stop_late_samples`, s.
+/// How long the link is impaired in `plans_late`, s.
 const IMPAIRED_S: f64 = 0.5;
+/// How long sensing is dead in `stop_late_samples` (a protective stop after `timing.fault_stop_s`), s.
 const SENSING_DEAD_S: f64 = 0.3;
 
 fn plan_at(id: u64, stamp_ns: u64, mass: f64) -> ImpedancePlan {
@@ -1060,8 +1061,8 @@ fn judge(name: &'static str, description: &'static str, run: &Run, options: &Che
                 && back.is_some_and(|b| b - late_state <= 2);
         }
         "stop_late_samples" => {
-            // A stop, released: the plans rendered again within the release time (plus one plan period) of
-            // sensing's return, the late ticks not counted.
+            // A stop, released: the plans rendered again within the release time of sensing's return, plus
+            // 60 ms (the late ticks, which do not count, and the next plan).
             let back_at = steps(SENSING_DEAD_S) as usize;
             let stopped = ticks.iter().any(|k| k.mode == DriverMode::Stopped);
             let resumed = first(ticks, back_at, |k| k.mode == DriverMode::Mpc);
