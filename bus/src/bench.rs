@@ -42,7 +42,8 @@ use comanip_protocol::ros::{Header, Point, Time, Vector3, WrenchStamped};
 use comanip_protocol::{Priority, Qos, decode, encode, encode_into};
 use serde::Serialize;
 
-use crate::publisher::{declare_publisher, source_gid};
+use crate::publisher::{Declared, declare_publisher, source_gid};
+use crate::subscriber;
 use crate::{Bus, BusError, RawPublisher, Subscription};
 
 /// How long the pinging thread polls the pong channel before blocking ([`Wait::BusyPoll`]).
@@ -400,12 +401,14 @@ fn bench_key(bus: &Bus, what: &str) -> String {
 /// Answers every ping with a pong carrying the same payload, until the returned subscription is dropped.
 pub fn serve_pong(bus: &Bus) -> Result<Subscription, BusError> {
     let key = bench_key(bus, "pong");
-    let pong = RawPublisher::new(
-        declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?,
+    let pong = RawPublisher::new(Declared {
+        inner: declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?,
         key,
-        source_gid(bus.session()),
-    );
-    bus.subscribe_raw(&bench_key(bus, "ping"), move |sample| {
+        gid: source_gid(bus.session()),
+        graph: None,
+    });
+    // On the session's plain keys in either mode: the benchmark's streams are no ROS topics.
+    subscriber::raw(bus.session(), bench_key(bus, "ping"), false, move |sample| {
         let _ = pong.put(&sample.payload);
     })
 }
@@ -450,13 +453,14 @@ impl Pinger {
     /// Declares the ping publisher and the pong subscriber on `bus`.
     pub fn new(bus: &Bus) -> Result<Self, BusError> {
         let key = bench_key(bus, "ping");
-        let ping = RawPublisher::new(
-            declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?,
+        let ping = RawPublisher::new(Declared {
+            inner: declare_publisher(bus.session(), key.clone(), &BENCH_QOS)?,
             key,
-            source_gid(bus.session()),
-        );
+            gid: source_gid(bus.session()),
+            graph: None,
+        });
         let (tx, pongs) = flume::bounded(1024);
-        let subscription = bus.subscribe_raw(&bench_key(bus, "pong"), move |sample| {
+        let subscription = subscriber::raw(bus.session(), bench_key(bus, "pong"), false, move |sample| {
             let arrived = Instant::now();
             let _ = tx.try_send((arrived, sample.payload));
         })?;

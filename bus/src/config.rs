@@ -98,6 +98,16 @@ pub struct ConnectArgs {
     /// The cell's name: every key expression is comanip/<cell>/...
     #[arg(long, env = "COMANIP_CELL", default_value = DEFAULT_CELL, global = true)]
     pub cell: String,
+    /// Speak ROS 2 (rmw_zenoh) on domain N (0-232): every stream is the topic /comanip/<cell>/<stream> on
+    /// rmw_zenoh's key, and the process is a node in the ROS graph. Off by default; every process of a cell
+    /// must use the same setting.
+    #[arg(
+        long = "ros-domain",
+        env = "COMANIP_ROS_DOMAIN",
+        value_name = "N",
+        global = true
+    )]
+    pub ros_domain: Option<u32>,
 }
 
 impl ConnectArgs {

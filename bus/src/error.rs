@@ -15,6 +15,12 @@ pub enum BusError {
     /// A cell or service name is not a plain key chunk.
     #[error(transparent)]
     BadName(#[from] comanip_protocol::streams::BadCellName),
+    /// The ROS 2 mode cannot name a stream: the cell name is no ROS 2 name, the domain is out of range.
+    #[error(transparent)]
+    Ros(#[from] comanip_protocol::streams::RosKeyError),
+    /// The ROS domain id is out of range.
+    #[error(transparent)]
+    RosDomain(#[from] comanip_protocol::rmw::BadDomain),
     /// Declaring a publisher, subscriber or token failed.
     #[error("cannot declare {what} on `{key}`: {reason}")]
     Declare {

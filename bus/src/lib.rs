@@ -9,6 +9,9 @@
 //!   decode, validate and count every sample, and drop bad ones without dying ([`SubscriberStats`]).
 //! - Liveliness: [`Bus::declare_alive`] puts a token `comanip/<cell>/@alive/<service>` for a running service;
 //!   [`Bus::watch_services`] reports services appearing and vanishing; [`Bus::alive_services`] lists them.
+//! - ROS 2 mode (`--ros-domain N`, [`ConnectArgs::ros_domain`]): every stream on rmw_zenoh's key for the topic
+//!   `/comanip/<cell>/<stream>`, with rmw_zenoh's attachment (already on every sample) and graph tokens for the
+//!   session's node and each publisher and subscription, so ROS 2 nodes on rmw_zenoh see the cell.
 //! - [`Shutdown`]: the stop flag every service loop checks.
 //! - [`bench`]: the bus benchmark behind `comanip bench bus`.
 //!
@@ -27,6 +30,7 @@ mod config;
 mod error;
 mod liveliness;
 mod publisher;
+mod ros;
 mod session;
 mod shutdown;
 mod subscriber;

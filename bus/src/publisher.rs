@@ -7,6 +7,7 @@ use std::marker::PhantomData;
 use std::sync::atomic::{AtomicU32, Ordering};
 
 use comanip_protocol::{Message, Priority, Qos, encode_into};
+use zenoh::liveliness::LivelinessToken;
 use zenoh::qos::{CongestionControl, Priority as ZPriority};
 use zenoh::{Session, Wait};
 
@@ -111,6 +112,14 @@ pub(crate) fn declare_publisher(
         })
 }
 
+/// A declared zenoh publisher, its key, its GID and, in ROS 2 mode, its graph token.
+pub(crate) struct Declared {
+    pub(crate) inner: zenoh::pubsub::Publisher<'static>,
+    pub(crate) key: String,
+    pub(crate) gid: [u8; 16],
+    pub(crate) graph: Option<LivelinessToken>,
+}
+
 /// Publishes one stream's messages: validates, encodes into a reused buffer, puts.
 pub struct Publisher<M: Message> {
     inner: zenoh::pubsub::Publisher<'static>,
@@ -119,6 +128,8 @@ pub struct Publisher<M: Message> {
     sent: u64,
     gid: [u8; 16],
     sequence: i64,
+    // In ROS 2 mode, the publisher's graph token: it leaves the graph when the publisher is dropped.
+    _graph: Option<LivelinessToken>,
     _message: PhantomData<fn(M)>,
 }
 
@@ -132,14 +143,15 @@ impl<M: Message> std::fmt::Debug for Publisher<M> {
 }
 
 impl<M: Message> Publisher<M> {
-    pub(crate) fn new(inner: zenoh::pubsub::Publisher<'static>, key: String, gid: [u8; 16]) -> Self {
+    pub(crate) fn new(declared: Declared) -> Self {
         Self {
-            inner,
-            key,
+            inner: declared.inner,
+            key: declared.key,
             buffer: Vec::with_capacity(256),
             sent: 0,
-            gid,
+            gid: declared.gid,
             sequence: 0,
+            _graph: declared.graph,
             _message: PhantomData,
         }
     }
@@ -183,6 +195,7 @@ pub struct RawPublisher {
     gid: [u8; 16],
     // Raw publishers are shared across threads (a pong answered from zenoh's callback): `put` takes `&self`.
     sequence: std::sync::atomic::AtomicI64,
+    _graph: Option<LivelinessToken>,
 }
 
 impl std::fmt::Debug for RawPublisher {
@@ -192,12 +205,13 @@ impl std::fmt::Debug for RawPublisher {
 }
 
 impl RawPublisher {
-    pub(crate) fn new(inner: zenoh::pubsub::Publisher<'static>, key: String, gid: [u8; 16]) -> Self {
+    pub(crate) fn new(declared: Declared) -> Self {
         Self {
-            inner,
-            key,
-            gid,
+            inner: declared.inner,
+            key: declared.key,
+            gid: declared.gid,
             sequence: std::sync::atomic::AtomicI64::new(0),
+            _graph: declared.graph,
         }
     }
 

@@ -3,8 +3,9 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
-use comanip_protocol::{DecodeError, Message, decode};
+use comanip_protocol::{DecodeError, Message, decode, streams};
 use serde::Serialize;
+use zenoh::liveliness::LivelinessToken;
 use zenoh::{Session, Wait};
 
 use crate::publisher::SourceInfo;
@@ -102,6 +103,8 @@ pub struct Subscription {
     _inner: zenoh::pubsub::Subscriber<()>,
     key: String,
     stats: Arc<SubscriberStats>,
+    // In ROS 2 mode, the subscription's graph token.
+    _graph: Option<LivelinessToken>,
 }
 
 impl std::fmt::Debug for Subscription {
@@ -127,6 +130,11 @@ impl Subscription {
     /// The key expression subscribed to.
     pub fn key(&self) -> &str {
         &self.key
+    }
+
+    pub(crate) fn with_graph_token(mut self, graph: Option<LivelinessToken>) -> Self {
+        self._graph = graph;
+        self
     }
 }
 
@@ -167,10 +175,17 @@ where
         _inner: inner,
         key,
         stats,
+        _graph: None,
     })
 }
 
-pub(crate) fn raw<F>(session: &Session, pattern: String, callback: F) -> Result<Subscription, BusError>
+/// Raw samples on `pattern`; with `plain_keys`, rmw_zenoh topic keys are reported as their comanip key.
+pub(crate) fn raw<F>(
+    session: &Session,
+    pattern: String,
+    plain_keys: bool,
+    callback: F,
+) -> Result<Subscription, BusError>
 where
     F: Fn(RawSample) + Send + Sync + 'static,
 {
@@ -181,8 +196,14 @@ where
         .callback(move |sample| {
             s.received.fetch_add(1, Ordering::Relaxed);
             s.accepted.fetch_add(1, Ordering::Relaxed);
+            let key = sample.key_expr().as_str();
+            let key = if plain_keys {
+                streams::plain_key(key).unwrap_or(key)
+            } else {
+                key
+            };
             callback(RawSample {
-                key: sample.key_expr().as_str().to_owned(),
+                key: key.to_owned(),
                 payload: sample.payload().to_bytes().into_owned(),
                 received_ns: wall_clock_ns(),
                 source: sample
@@ -200,6 +221,7 @@ where
         _inner: inner,
         key: pattern,
         stats,
+        _graph: None,
     })
 }
 
@@ -241,6 +263,11 @@ impl<M> Receiver<M> {
     /// The subscription's counters.
     pub fn stats(&self) -> StatsSnapshot {
         self.subscription.stats()
+    }
+
+    pub(crate) fn with_graph_token(mut self, graph: Option<LivelinessToken>) -> Self {
+        self.subscription._graph = graph;
+        self
     }
 }
 
@@ -288,6 +315,11 @@ impl<M: Clone> Latest<M> {
     /// The subscription's counters.
     pub fn stats(&self) -> StatsSnapshot {
         self.subscription.stats()
+    }
+
+    pub(crate) fn with_graph_token(mut self, graph: Option<LivelinessToken>) -> Self {
+        self.subscription._graph = graph;
+        self
     }
 }
 

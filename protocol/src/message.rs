@@ -3,6 +3,7 @@
 use serde::{Serialize, de::DeserializeOwned};
 
 use crate::Validate;
+use crate::type_hash::{TypeDescriptionError, TypeHash};
 
 /// One ROS 2 message definition: its full name and `.msg` text, and the definitions its fields use.
 #[derive(Debug)]
@@ -13,6 +14,21 @@ pub struct MsgDef {
     pub text: &'static str,
     /// Definitions of the non-primitive field types, direct dependencies only.
     pub deps: &'static [&'static MsgDef],
+}
+
+impl MsgDef {
+    /// The DDS type name, `pkg::msg::dds_::Type_`.
+    pub fn dds_type_name(&self) -> String {
+        let mut parts = self.name.split('/');
+        let pkg = parts.next().unwrap_or_default();
+        let ty = parts.nth(1).unwrap_or_default();
+        format!("{pkg}::msg::dds_::{ty}_")
+    }
+
+    /// The RIHS01 type hash rosidl computes for this definition ([`crate::type_hash`]).
+    pub fn type_hash(&self) -> Result<TypeHash, TypeDescriptionError> {
+        TypeHash::of(self)
+    }
 }
 
 /// A message that travels on a comanip stream.
@@ -30,10 +46,12 @@ pub trait Message:
     /// The DDS type name ROS 2 uses on the wire (and rmw_zenoh in its key expressions),
     /// `pkg::msg::dds_::Type_`.
     fn dds_type_name() -> String {
-        let mut parts = Self::DEF.name.split('/');
-        let pkg = parts.next().unwrap_or_default();
-        let ty = parts.nth(1).unwrap_or_default();
-        format!("{pkg}::msg::dds_::{ty}_")
+        Self::DEF.dds_type_name()
+    }
+
+    /// The RIHS01 type hash rosidl computes for this type ([`crate::type_hash`]).
+    fn type_hash() -> Result<TypeHash, TypeDescriptionError> {
+        TypeHash::of(Self::DEF)
     }
 
     /// The schema in the `ros2msg` format (MCAP's ros2msg encoding): see [`schema_text`].

@@ -13,8 +13,9 @@ use crate::msgs::{
     Belief, DriverStatus, Ergonomics, ImpedancePlan, RecorderStatus, RobotCommand, RobotState, SensingStatus,
     SimTruth, TareRequest,
 };
+use crate::rmw::{self, BadDomain, BadRosName};
 use crate::ros::{Clock, WrenchStamped};
-use crate::{DecodeError, Message, decode};
+use crate::{DecodeError, Message, TypeDescriptionError, decode};
 
 /// First chunk of every comanip key expression.
 pub const PREFIX: &str = "comanip";
@@ -58,6 +59,20 @@ pub struct Qos {
 #[error("cell name `{0}` must be non-empty and use only ASCII letters, digits, `_` and `-`")]
 pub struct BadCellName(pub String);
 
+/// Why a stream has no ROS 2 key expression in a cell.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum RosKeyError {
+    /// The cell name is no ROS 2 name.
+    #[error(transparent)]
+    Name(#[from] BadRosName),
+    /// The domain id is out of range.
+    #[error(transparent)]
+    Domain(#[from] BadDomain),
+    /// The message's `.msg` text has no type description (a bug in `protocol/msg/`).
+    #[error("no type hash: {0}")]
+    Type(#[from] TypeDescriptionError),
+}
+
 /// A typed stream: key name, message type, nominal rate and QoS.
 #[derive(Debug)]
 pub struct Stream<M: Message> {
@@ -92,6 +107,12 @@ impl<M: Message> Stream<M> {
     /// The ROS 2 topic name of this stream (`/comanip/<cell>/<name>`), used as MCAP channel name.
     pub fn topic(&self, cell: &str) -> Result<String, BadCellName> {
         Ok(format!("/{}", self.key(cell)?))
+    }
+
+    /// The key expression rmw_zenoh uses for this stream's topic in ROS domain `domain` (see
+    /// [`StreamInfo::ros_key`]).
+    pub fn ros_key(&self, cell: &str, domain: u32) -> Result<String, RosKeyError> {
+        self.info().ros_key(cell, domain)
     }
 
     /// The untyped description of this stream.
@@ -143,6 +164,56 @@ impl StreamInfo {
     pub fn type_name(&self) -> &'static str {
         self.def.name
     }
+
+    /// The key expression rmw_zenoh uses for this stream's topic `/comanip/<cell>/<name>` in ROS domain
+    /// `domain`: `<domain>/comanip/<cell>/<name>/<pkg>::msg::dds_::<Type>_/RIHS01_<hash>` (rmw_zenoh_cpp,
+    /// `TopicInfo`: the topic without its leading `/`, the DDS type name, the RIHS01 type hash). The cell name
+    /// must be a ROS 2 name ([`check_ros_cell`]).
+    pub fn ros_key(&self, cell: &str, domain: u32) -> Result<String, RosKeyError> {
+        check_ros_cell(cell)?;
+        rmw::check_domain(domain)?;
+        let hash = self.def.type_hash()?;
+        Ok(format!(
+            "{domain}/{PREFIX}/{cell}/{}/{}/{hash}",
+            self.name,
+            self.def.dds_type_name()
+        ))
+    }
+}
+
+/// Checks that `cell` can name a ROS 2 namespace token (no `-`, no leading digit), as the ROS mode needs.
+pub fn check_ros_cell(cell: &str) -> Result<(), RosKeyError> {
+    check_cell(cell).map_err(|_| BadRosName {
+        what: "cell name",
+        name: cell.to_owned(),
+    })?;
+    Ok(rmw::check_name("cell name", cell)?)
+}
+
+/// The key expression that matches in ROS domain `domain` what `pattern` (below `comanip/`) matches outside
+/// it: `<domain>/<pattern>`, with `/*/*` for the type and hash chunks unless it already ends in `**`. Any other
+/// pattern (already a ROS key) is returned as it is.
+pub fn ros_pattern(pattern: &str, domain: u32) -> String {
+    if !pattern.starts_with(PREFIX) || pattern.as_bytes().get(PREFIX.len()) != Some(&b'/') {
+        pattern.to_owned()
+    } else if pattern.ends_with("**") {
+        format!("{domain}/{pattern}")
+    } else {
+        format!("{domain}/{pattern}/*/*")
+    }
+}
+
+/// The comanip key `comanip/<cell>/<name>` of an rmw_zenoh topic key
+/// `<domain>/comanip/<cell>/<name>/<dds type>/RIHS01_<hash>`; `None` for a key of any other form.
+pub fn plain_key(ros_key: &str) -> Option<&str> {
+    let (domain, rest) = ros_key.split_once('/')?;
+    domain.parse::<u32>().ok()?;
+    if !rest.starts_with(PREFIX) || rest.as_bytes().get(PREFIX.len()) != Some(&b'/') {
+        return None;
+    }
+    let (rest, hash) = rest.rsplit_once('/')?;
+    let (rest, dds_type) = rest.rsplit_once('/')?;
+    (hash.starts_with("RIHS01_") && dds_type.contains("::msg::dds_::")).then_some(rest)
 }
 
 fn decode_json<M: Message>(payload: &[u8]) -> Result<serde_json::Value, DecodeError> {
@@ -298,8 +369,10 @@ pub const ALL: &[StreamInfo] = &[
     RECORDER_STATUS.info(),
 ];
 
-/// The stream with key name `name` (`ft/raw`), or with full key `comanip/<cell>/<name>`.
+/// The stream with key name `name` (`ft/raw`), with full key `comanip/<cell>/<name>`, or with an rmw_zenoh key
+/// ([`StreamInfo::ros_key`]).
 pub fn find(name: &str) -> Option<&'static StreamInfo> {
+    let name = plain_key(name).unwrap_or(name);
     let short = name.strip_prefix('/').unwrap_or(name);
     let short = match short.strip_prefix(PREFIX).and_then(|r| r.strip_prefix('/')) {
         Some(rest) => rest.split_once('/').map_or(rest, |(_cell, stream)| stream),
