@@ -406,6 +406,7 @@ pub fn serve_pong(bus: &Bus) -> Result<Subscription, BusError> {
         key,
         gid: source_gid(bus.session()),
         graph: None,
+        alias: None,
     });
     // On the session's plain keys in either mode: the benchmark's streams are no ROS topics.
     subscriber::raw(bus.session(), bench_key(bus, "ping"), false, move |sample| {
@@ -458,6 +459,7 @@ impl Pinger {
             key,
             gid: source_gid(bus.session()),
             graph: None,
+            alias: None,
         });
         let (tx, pongs) = flume::bounded(1024);
         let subscription = subscriber::raw(bus.session(), bench_key(bus, "pong"), false, move |sample| {

@@ -112,12 +112,44 @@ pub(crate) fn declare_publisher(
         })
 }
 
-/// A declared zenoh publisher, its key, its GID and, in ROS 2 mode, its graph token.
+/// A declared zenoh publisher, its key, its GID and, in ROS 2 mode, its graph token and alias.
 pub(crate) struct Declared {
     pub(crate) inner: zenoh::pubsub::Publisher<'static>,
     pub(crate) key: String,
     pub(crate) gid: [u8; 16],
     pub(crate) graph: Option<LivelinessToken>,
+    pub(crate) alias: Option<Alias>,
+}
+
+/// In ROS 2 mode, the second topic a stream is published on (`sim/clock` as `/clock`), with its graph token;
+/// each sample goes out on it too, with the same attachment.
+pub(crate) struct Alias {
+    pub(crate) inner: zenoh::pubsub::Publisher<'static>,
+    pub(crate) _graph: LivelinessToken,
+}
+
+/// Puts `payload` with `attachment` on `inner` and, when there is one, on the alias.
+fn put_with_alias(
+    inner: &zenoh::pubsub::Publisher<'static>,
+    alias: Option<&Alias>,
+    key: &str,
+    payload: &[u8],
+    attachment: [u8; ATTACHMENT_LEN],
+) -> Result<(), BusError> {
+    let failed = |e: zenoh::Error| BusError::Put {
+        key: key.to_owned(),
+        reason: e.to_string(),
+    };
+    inner.put(payload).attachment(attachment).wait().map_err(failed)?;
+    if let Some(alias) = alias {
+        alias
+            .inner
+            .put(payload)
+            .attachment(attachment)
+            .wait()
+            .map_err(failed)?;
+    }
+    Ok(())
 }
 
 /// Publishes one stream's messages: validates, encodes into a reused buffer, puts.
@@ -130,6 +162,7 @@ pub struct Publisher<M: Message> {
     sequence: i64,
     // In ROS 2 mode, the publisher's graph token: it leaves the graph when the publisher is dropped.
     _graph: Option<LivelinessToken>,
+    alias: Option<Alias>,
     _message: PhantomData<fn(M)>,
 }
 
@@ -152,6 +185,7 @@ impl<M: Message> Publisher<M> {
             gid: declared.gid,
             sequence: 0,
             _graph: declared.graph,
+            alias: declared.alias,
             _message: PhantomData,
         }
     }
@@ -160,14 +194,13 @@ impl<M: Message> Publisher<M> {
     pub fn put(&mut self, message: &M) -> Result<(), BusError> {
         encode_into(message, &mut self.buffer)?;
         let attachment = next_attachment(self.gid, &mut self.sequence);
-        self.inner
-            .put(self.buffer.as_slice())
-            .attachment(attachment)
-            .wait()
-            .map_err(|e| BusError::Put {
-                key: self.key.clone(),
-                reason: e.to_string(),
-            })?;
+        put_with_alias(
+            &self.inner,
+            self.alias.as_ref(),
+            &self.key,
+            &self.buffer,
+            attachment,
+        )?;
         self.sent += 1;
         Ok(())
     }
@@ -196,6 +229,7 @@ pub struct RawPublisher {
     // Raw publishers are shared across threads (a pong answered from zenoh's callback): `put` takes `&self`.
     sequence: std::sync::atomic::AtomicI64,
     _graph: Option<LivelinessToken>,
+    alias: Option<Alias>,
 }
 
 impl std::fmt::Debug for RawPublisher {
@@ -212,6 +246,7 @@ impl RawPublisher {
             gid: declared.gid,
             sequence: std::sync::atomic::AtomicI64::new(0),
             _graph: declared.graph,
+            alias: declared.alias,
         }
     }
 
@@ -219,14 +254,7 @@ impl RawPublisher {
     pub fn put(&self, payload: &[u8]) -> Result<(), BusError> {
         let mut sequence = self.sequence.fetch_add(1, Ordering::Relaxed);
         let attachment = next_attachment(self.gid, &mut sequence);
-        self.inner
-            .put(payload)
-            .attachment(attachment)
-            .wait()
-            .map_err(|e| BusError::Put {
-                key: self.key.clone(),
-                reason: e.to_string(),
-            })
+        put_with_alias(&self.inner, self.alias.as_ref(), &self.key, payload, attachment)
     }
 
     /// The key expression published on.

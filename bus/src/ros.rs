@@ -68,11 +68,11 @@ impl RosNode {
         &self.node
     }
 
-    /// Declares the graph token of a publisher or subscription of `info` in `cell`.
+    /// Declares the graph token of a publisher or subscription of `info` on the absolute ROS topic `topic`.
     pub(crate) fn endpoint(
         &self,
         session: &Session,
-        cell: &str,
+        topic: String,
         info: &StreamInfo,
         kind: EndpointKind,
     ) -> Result<LivelinessToken, BusError> {
@@ -80,7 +80,7 @@ impl RosNode {
         let endpoint = Endpoint {
             id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
             kind,
-            topic: info.topic(cell)?,
+            topic,
             dds_type: info.def.dds_type_name(),
             type_hash: type_hash.to_string(),
             // Publishers that block rather than drop are rmw_zenoh's KEEP_ALL; the rest keep the last samples.

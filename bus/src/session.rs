@@ -7,7 +7,7 @@ use comanip_protocol::{Message, Stream, StreamInfo, streams};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::{Session, Wait};
 
-use crate::publisher::{Declared, Publisher, RawPublisher, declare_publisher, source_gid};
+use crate::publisher::{Alias, Declared, Publisher, RawPublisher, declare_publisher, source_gid};
 use crate::ros::RosNode;
 use crate::subscriber::{self, Latest, RawSample, Received, Receiver, SubscriberStats, Subscription};
 use crate::{BusError, ConnectArgs, Mode};
@@ -131,7 +131,7 @@ impl Bus {
     ) -> Result<Option<LivelinessToken>, BusError> {
         self.ros
             .as_ref()
-            .map(|ros| ros.endpoint(&self.session, &self.cell, info, kind))
+            .map(|ros| ros.endpoint(&self.session, info.topic(&self.cell)?, info, kind))
             .transpose()
     }
 
@@ -152,7 +152,23 @@ impl Bus {
             key,
             gid: source_gid(&self.session),
             graph: self.graph_token(info, EndpointKind::Publisher)?,
+            alias: self.declare_alias(info)?,
         })
+    }
+
+    /// In ROS 2 mode, the publisher and graph token of the stream's alias topic (`/clock` for `sim/clock`).
+    fn declare_alias(&self, info: &StreamInfo) -> Result<Option<Alias>, BusError> {
+        let (Some(ros), Some(topic)) = (&self.ros, info.ros_alias) else {
+            return Ok(None);
+        };
+        let Some(key) = info.ros_alias_key(ros.domain()) else {
+            return Ok(None);
+        };
+        let key = key?;
+        Ok(Some(Alias {
+            inner: declare_publisher(&self.session, key, &info.qos)?,
+            _graph: ros.endpoint(&self.session, topic.to_owned(), info, EndpointKind::Publisher)?,
+        }))
     }
 
     /// Calls `callback` with every valid message of `stream`, on zenoh's thread: keep it short. Invalid samples

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use comanip_bus::{ATTACHMENT_LEN, Bus, ConnectArgs, Mode, SourceInfo, wall_clock_ns};
 use comanip_protocol::rmw::{self, EndpointKind};
-use comanip_protocol::ros::WrenchStamped;
+use comanip_protocol::ros::{Clock, Time, WrenchStamped};
 use comanip_protocol::{encode, streams};
 use zenoh::Wait;
 use zenoh::sample::SampleKind;
@@ -308,4 +308,67 @@ fn names_rosidl_and_ros_refuse_are_clear_errors() {
     .unwrap();
     assert_eq!(plain.key(&streams::FT_RAW), "comanip/cell-1/ft/raw");
     assert!(plain.ros_node().is_none());
+}
+
+#[test]
+fn the_sim_clock_is_also_ros_clock() {
+    let (comanip, ros) = cell_and_ros_node("rosd");
+    let mut clock = comanip.publisher(&streams::SIM_CLOCK).unwrap();
+    let key = format!(
+        "{DOMAIN}/clock/rosgraph_msgs::msg::dds_::Clock_/RIHS01_\
+         692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564"
+    );
+    let got: Collected<(Clock, usize)> = Arc::default();
+    let sink = got.clone();
+    let _sub = ros
+        .declare_subscriber(key)
+        .callback(move |s| {
+            let message = comanip_protocol::decode::<Clock>(&s.payload().to_bytes()).unwrap();
+            let attached = s.attachment().map_or(0, |a| a.to_bytes().len());
+            sink.lock().unwrap().push((message, attached));
+        })
+        .wait()
+        .unwrap();
+    let tick = |ns: u64| Clock {
+        clock: Time::from_nanos(ns),
+    };
+    repeat_until(
+        || clock.put(&tick(1)).unwrap(),
+        || !got.lock().unwrap().is_empty(),
+    );
+    clock.put(&tick(2_500_000)).unwrap();
+    repeat_until(
+        || {},
+        || {
+            got.lock()
+                .unwrap()
+                .last()
+                .is_some_and(|(c, _)| *c == tick(2_500_000))
+        },
+    );
+    assert!(
+        got.lock()
+            .unwrap()
+            .iter()
+            .all(|(_, attached)| *attached == ATTACHMENT_LEN)
+    );
+
+    // Both topics are in the graph, one publisher token each.
+    let replies = ros
+        .liveliness()
+        .get(format!("{}/{DOMAIN}/**", rmw::ADMIN_SPACE))
+        .timeout(Duration::from_secs(2))
+        .wait()
+        .unwrap();
+    let mut topics = Vec::new();
+    while let Ok(reply) = replies.recv() {
+        let sample = reply.result().unwrap();
+        if let Some(endpoint) = rmw::parse_token(sample.key_expr().as_str()).and_then(|e| e.endpoint) {
+            assert_eq!(endpoint.kind, EndpointKind::Publisher);
+            assert_eq!(endpoint.dds_type, "rosgraph_msgs::msg::dds_::Clock_");
+            topics.push(endpoint.topic);
+        }
+    }
+    topics.sort();
+    assert_eq!(topics, ["/clock", "/comanip/rosd/sim/clock"]);
 }

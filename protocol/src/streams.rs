@@ -84,6 +84,8 @@ pub struct Stream<M: Message> {
     pub qos: Qos,
     /// What the stream carries and who publishes it.
     pub description: &'static str,
+    /// In ROS 2 mode, the absolute ROS topic this stream is published on as well (`sim/clock` as `/clock`).
+    pub ros_alias: Option<&'static str>,
     _message: PhantomData<fn() -> M>,
 }
 
@@ -94,8 +96,14 @@ impl<M: Message> Stream<M> {
             rate_hz,
             qos,
             description,
+            ros_alias: None,
             _message: PhantomData,
         }
+    }
+
+    const fn with_ros_alias(mut self, topic: &'static str) -> Self {
+        self.ros_alias = Some(topic);
+        self
     }
 
     /// The key expression of this stream in `cell`: `comanip/<cell>/<name>`.
@@ -122,6 +130,7 @@ impl<M: Message> Stream<M> {
             rate_hz: self.rate_hz,
             qos: self.qos,
             description: self.description,
+            ros_alias: self.ros_alias,
             def: M::DEF,
             decode_json: decode_json::<M>,
             encode_json: encode_json::<M>,
@@ -140,6 +149,8 @@ pub struct StreamInfo {
     pub qos: Qos,
     /// What it carries.
     pub description: &'static str,
+    /// In ROS 2 mode, the absolute ROS topic it is published on as well ([`Stream::ros_alias`]).
+    pub ros_alias: Option<&'static str>,
     /// Message definition (type name and schema).
     pub def: &'static crate::MsgDef,
     /// Decodes and validates a payload of this stream into JSON.
@@ -171,11 +182,22 @@ impl StreamInfo {
     /// must be a ROS 2 name ([`check_ros_cell`]).
     pub fn ros_key(&self, cell: &str, domain: u32) -> Result<String, RosKeyError> {
         check_ros_cell(cell)?;
+        self.ros_topic_key(&format!("{PREFIX}/{cell}/{}", self.name), domain)
+    }
+
+    /// In ROS 2 mode, the rmw_zenoh key of the stream's alias topic ([`StreamInfo::ros_alias`]), `None` for a
+    /// stream without one: `<domain>/clock/rosgraph_msgs::msg::dds_::Clock_/RIHS01_<hash>` for `sim/clock`.
+    pub fn ros_alias_key(&self, domain: u32) -> Option<Result<String, RosKeyError>> {
+        let topic = self.ros_alias?;
+        Some(self.ros_topic_key(topic, domain))
+    }
+
+    fn ros_topic_key(&self, topic: &str, domain: u32) -> Result<String, RosKeyError> {
         rmw::check_domain(domain)?;
         let hash = self.def.type_hash()?;
         Ok(format!(
-            "{domain}/{PREFIX}/{cell}/{}/{}/{hash}",
-            self.name,
+            "{domain}/{}/{}/{hash}",
+            topic.trim_matches('/'),
             self.def.dds_type_name()
         ))
     }
@@ -342,8 +364,10 @@ pub const SIM_TRUTH: Stream<SimTruth> = Stream::new(
     SENSOR,
     "true human, contact and disturbance forces, goal (sim)",
 );
-/// Simulation clock (lockstep mode), 1 kHz.
-pub const SIM_CLOCK: Stream<Clock> = Stream::new("sim/clock", 1000.0, SENSOR, "simulation time (sim)");
+/// Simulation clock (lockstep mode), 1 kHz; in ROS 2 mode also ROS's `/clock`, so ROS nodes with
+/// `use_sim_time` follow the simulation.
+pub const SIM_CLOCK: Stream<Clock> =
+    Stream::new("sim/clock", 1000.0, SENSOR, "simulation time (sim)").with_ros_alias("/clock");
 /// Recorder health, 1 Hz and at once on a write error.
 pub const RECORDER_STATUS: Stream<RecorderStatus> = Stream::new(
     "recorder/status",
