@@ -36,6 +36,8 @@ pub(crate) struct Person {
     next_switch: usize,
     goal: usize,
     waypoint: usize,
+    /// Pulling: the hand is over the last waypoint (within `align_tolerance_m`) and goes down to it.
+    aligned: bool,
     segment: Option<Segment>,
     attractor: V3,
     attractor_vel: V3,
@@ -146,6 +148,7 @@ impl Person {
             next_switch: 0,
             goal: 0,
             waypoint: 0,
+            aligned: false,
             segment: None,
             attractor: shoulder,
             attractor_vel: [0.0; 3],
@@ -193,6 +196,7 @@ impl Person {
             self.goal = self.schedule[self.next_switch].1;
             self.next_switch += 1;
             self.waypoint = 0;
+            self.aligned = false;
             if started && self.cfg.behaviour == Behaviour::Demonstrate {
                 self.plan_from(self.attractor, t);
             }
@@ -208,7 +212,25 @@ impl Person {
             }
         }
 
-        let spring = scale(sub(self.attractor, hand), self.cfg.stiffness_n_per_m);
+        let mut spring = scale(sub(self.attractor, hand), self.cfg.stiffness_n_per_m);
+        if let Some(k) = self.cfg.align_stiffness_n_per_m
+            && self.aligning()
+        {
+            // Fine positioning over the hole: a stiffer arm across the insertion (co-contraction).
+            spring[0] = k * (self.attractor[0] - hand[0]);
+            spring[1] = k * (self.attractor[1] - hand[1]);
+        }
+        if let Some(floor) = self.cfg.align_force_n
+            && self.aligning()
+            && !self.aligned
+        {
+            // Not over the hole yet: at least this much horizontal push towards it.
+            let horizontal = spring[0].hypot(spring[1]);
+            if horizontal > 0.0 && horizontal < floor {
+                spring[0] *= floor / horizontal;
+                spring[1] *= floor / horizontal;
+            }
+        }
         let damper = scale(sub(self.attractor_vel, hand_vel), self.cfg.damping_ns_per_m);
         let force = clamp_norm(add(spring, damper), self.cfg.max_force_n);
 
@@ -229,6 +251,15 @@ impl Person {
         }
     }
 
+    /// Pulling towards the last waypoint of a goal with alignment on (`align_tolerance_m`).
+    fn aligning(&self) -> bool {
+        let last = self.goals[self.goal].waypoints.len() - 1;
+        self.cfg.behaviour == Behaviour::Pull
+            && self.cfg.align_tolerance_m.is_some()
+            && last > 0
+            && self.waypoint == last
+    }
+
     fn pull(&mut self, hand: V3) {
         let waypoints = &self.goals[self.goal].waypoints;
         if self.waypoint + 1 < waypoints.len()
@@ -238,6 +269,19 @@ impl Person {
         }
         self.attractor = waypoints[self.waypoint];
         self.attractor_vel = [0.0; 3];
+        // Aligning before the insertion: the last waypoint's height only once the hand is over it.
+        let last = waypoints.len() - 1;
+        if let Some(align) = self.cfg.align_tolerance_m
+            && self.aligning()
+        {
+            // Hysteresis: down within `align`, back up beyond twice that.
+            let off = sub(waypoints[last], hand);
+            let horizontal = off[0].hypot(off[1]);
+            self.aligned = horizontal <= align || (self.aligned && horizontal <= 2.0 * align);
+            if !self.aligned {
+                self.attractor[2] = waypoints[last - 1][2];
+            }
+        }
     }
 
     fn demonstrate(&mut self, t: f64, hand: V3) {
@@ -290,5 +334,33 @@ mod tests {
         assert_eq!(envelope(3.0, 1.0, 0.5, Some(2.0)), 0.0);
         let (s, ds) = min_jerk(0.5);
         assert!((s - 0.5).abs() < 1e-12 && (ds - 1.875).abs() < 1e-12);
+    }
+
+    #[test]
+    fn pulling_into_the_hole_waits_until_the_hand_is_over_it() {
+        let scenario = crate::Scenario::builtin("peg-in-hole").unwrap();
+        let mut cfg = scenario.person.clone();
+        cfg.align_tolerance_m = Some(0.002);
+        cfg.noise_n = 0.0;
+        cfg.variation = Default::default();
+        let seed = |k| ChaCha8Rng::seed_from_u64(k);
+        let mut person = Person::new(&cfg, &mut seed(1), seed(2));
+        let goal = person.goals[person.goal].waypoints.clone();
+        let (above, last) = (goal[goal.len() - 2], goal[goal.len() - 1]);
+        let t = cfg.start_s + cfg.onset_s + 1.0;
+        // At the waypoint above the hole: the last one is taken.
+        person.step(t, above, [0.0; 3]);
+        let at = |dx: f64| [last[0] + dx, last[1], above[2] - 0.01];
+        // 5 mm off: the person holds the height above the hole while centring the peg.
+        assert_eq!(person.step(t, at(0.005), [0.0; 3]).attractor[2], above[2]);
+        // Within 2 mm: down into the hole; still down at 3 mm (hysteresis), up again beyond 4 mm.
+        assert_eq!(person.step(t, at(0.0015), [0.0; 3]).attractor[2], last[2]);
+        assert_eq!(person.step(t, at(0.003), [0.0; 3]).attractor[2], last[2]);
+        assert_eq!(person.step(t, at(0.0045), [0.0; 3]).attractor[2], above[2]);
+        // Without the setting, the last waypoint throughout.
+        cfg.align_tolerance_m = None;
+        let mut person = Person::new(&cfg, &mut seed(1), seed(2));
+        person.step(t, above, [0.0; 3]);
+        assert_eq!(person.step(t, at(0.005), [0.0; 3]).attractor[2], last[2]);
     }
 }

@@ -287,6 +287,19 @@ pub struct PersonConfig {
     pub speed_m_s: f64,
     /// Distance at which the next waypoint is taken when pulling, m.
     pub waypoint_tolerance_m: f64,
+    /// When pulling towards a goal's last waypoint, the person keeps the hand at the height of the waypoint
+    /// before it until the hand is within this horizontal distance of the last one, as a person aligns a peg
+    /// over its hole before pushing it in (and lifts again when it drifts further off), m. Absent: no alignment.
+    #[serde(default)]
+    pub align_tolerance_m: Option<f64>,
+    /// The arm's horizontal stiffness while aligning and inserting (with `align_tolerance_m`), N/m: a person
+    /// stiffens the arm for fine positioning. Absent: `stiffness_n_per_m`.
+    #[serde(default)]
+    pub align_stiffness_n_per_m: Option<f64>,
+    /// The least horizontal push towards the last waypoint while aligning and not yet over it, N: a person
+    /// pushes a peg that does not line up harder rather than waiting. Absent: the spring alone.
+    #[serde(default)]
+    pub align_force_n: Option<f64>,
     /// Initial shoulder position, world frame, m.
     pub shoulder_m: [f64; 3],
     /// Upper arm length, m.
@@ -733,6 +746,15 @@ impl PersonConfig {
             1.0,
             "m",
         )?;
+        if let Some(align) = self.align_tolerance_m {
+            range("person.align_tolerance_m", align, 0.0001, 0.1, "m")?;
+        }
+        if let Some(k) = self.align_stiffness_n_per_m {
+            range("person.align_stiffness_n_per_m", k, 0.0, 1e5, "N/m")?;
+        }
+        if let Some(f) = self.align_force_n {
+            range("person.align_force_n", f, 0.0, 100.0, "N")?;
+        }
         vector("person.shoulder_m", &self.shoulder_m, 10.0, "m")?;
         range("person.upper_arm_m", self.upper_arm_m, 0.1, 1.0, "m")?;
         range("person.lower_arm_m", self.lower_arm_m, 0.1, 1.0, "m")?;

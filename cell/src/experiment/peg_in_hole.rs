@@ -9,8 +9,8 @@ use comanip_sim::{EnvironmentConfig, Scenario};
 use super::plot::{Line, Panel, draw};
 use super::stats::{grid, mean_band};
 use super::{
-    Aggregate, Check, Condition, Definition, Effect, ExperimentError, Figure, FigureInput, Metric,
-    PaperValue, ScenarioMode, Table, TeachPlan, TrialData, Variant,
+    Aggregate, Check, Condition, Definition, DemoPerson, Effect, ExperimentError, Figure, FigureInput,
+    Metric, PaperValue, ScenarioMode, Table, TeachPlan, TrialData, Variant,
 };
 
 const MODES: &str = "modes";
@@ -43,8 +43,17 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
         )?],
         scenario_mode: ScenarioMode::Replace,
         classify: None,
-        teach: TeachPlan::default(),
-        run_duration_s: None,
+        teach: TeachPlan {
+            // A person's demonstrations, as in the other experiments, and length scales of at least 2 cm (about
+            // the hole's width, so a fit can still tell the hole from the plate around it): clean, repeatable
+            // demonstrations otherwise fit millimetre length scales in z, off which every other path is unknown.
+            length_scale_min: 0.02,
+            person: DemoPerson::person_like(),
+            ..TeachPlan::default()
+        },
+        // 30 s rather than the scenario's 20: on fitted models the way between the holes takes 8-15 s after the
+        // switch at 4 s (the `time_to_insert_s` metric), and the person keeps at it until the peg is in.
+        run_duration_s: Some(30.0),
         metrics: vec![
             Metric {
                 key: INSERTED,
@@ -98,6 +107,13 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
                 description: "how far the peg's lower end ends below the plate's top, m (negative: above it)",
                 aggregate: Aggregate::MeanSd,
                 compute: insertion_depth,
+            },
+            Metric {
+                key: "hole_offset_at_end_m",
+                description: "horizontal distance of the peg's axis from the final goal's hole centre at the end, m \
+                              (the peg enters within the hole's half width less the peg's radius)",
+                aggregate: Aggregate::MeanSd,
+                compute: hole_offset_at_end,
             },
             Metric {
                 key: "damping_x_transit_ns_per_m",
@@ -204,6 +220,13 @@ impl Plate {
         let y = flange[1] + self.peg_end_xy[1] - hole[1];
         let over = x.abs() < self.half_width && y.abs() < self.half_width;
         (self.top - (flange[2] + self.peg_end_z), over)
+    }
+
+    /// Horizontal distance of the peg's axis from `hole`'s centre, m.
+    fn offset(&self, flange: [f64; 3], hole: [f64; 2]) -> f64 {
+        let x = flange[0] + self.peg_end_xy[0] - hole[0];
+        let y = flange[1] + self.peg_end_xy[1] - hole[1];
+        x.hypot(y)
     }
 }
 
@@ -322,6 +345,12 @@ fn insertion_depth(d: &TrialData) -> Option<f64> {
     let (depth, over) = p.depth_over(end.position, hole);
     // Beside the hole the peg cannot be below the top; report the height above it.
     Some(if over { depth } else { depth.min(0.0) })
+}
+
+fn hole_offset_at_end(d: &TrialData) -> Option<f64> {
+    let (p, hole, _) = final_hole(d)?;
+    let end = d.states.last()?;
+    Some(p.offset(end.position, hole))
 }
 
 fn inserted(d: &TrialData) -> Option<f64> {
