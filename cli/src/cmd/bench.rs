@@ -101,13 +101,20 @@ enum Which {
         /// Step of every row, s (default: the problem's own; the built-in one runs at 0.045 and 0.02 s).
         #[arg(long)]
         dt: Option<f64>,
-        /// Solve modes: both (default), `converge` or `rti`.
+        /// Solve modes: both (default), `converge` or `rti` (not `--mode`, which is the zenoh session's).
         #[arg(long, value_parser = ["converge", "rti"])]
-        mode: Option<String>,
+        solve_mode: Option<String>,
         /// Also solve every N-th state of each row with the reference (exact Hessian, up to 100 iterations,
         /// from the plan and from a cold start) and report the plans' objective against it; 0 = off.
         #[arg(long, default_value_t = 0)]
         reference_every: usize,
+        /// SQP iterations per solve of every row (`solver.max_iterations`, 1..=1000; default: the problem's).
+        #[arg(long)]
+        max_iterations: Option<usize>,
+        /// Width over which every row's planner smooths a stiff hinge's kink, m (`solver.kink_width`, 0 = off;
+        /// default: the problem's). The reference plans on the exact hinge.
+        #[arg(long)]
+        kink_width: Option<f64>,
     },
     /// The running cell: sensor-to-command latency, driver period error and MPC plans per second, with the
     /// services in their own processes and the sim in real time, idle and with a busy CPU.
@@ -196,8 +203,10 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
             write_problem_set,
             horizon,
             dt,
-            mode,
+            solve_mode,
             reference_every,
+            max_iterations,
+            kink_width,
         } => {
             if let Some(path) = write_problem {
                 let p = comanip_mpc::builtin_problem(5, 0.045, true)?;
@@ -241,7 +250,7 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
                 bail!("--problem-filter matches no problem of the set");
             }
             use comanip_mpc::SolveMode;
-            let modes = match mode.as_deref() {
+            let modes = match solve_mode.as_deref() {
                 Some("converge") => vec![SolveMode::Converge],
                 Some(_) => vec![SolveMode::RealTimeIteration],
                 None => vec![SolveMode::Converge, SolveMode::RealTimeIteration],
@@ -262,6 +271,8 @@ pub fn run(connect: &ConnectArgs, args: Args) -> Result<()> {
                 dt,
                 modes,
                 reference_every,
+                max_iterations,
+                kink_width,
                 ..Default::default()
             };
             print_report(&comanip_mpc::run_planner_benchmark(&settings)?, args.json)
