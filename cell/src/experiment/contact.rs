@@ -37,7 +37,7 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
         conditions: vec![
             Condition::from_toml(
                 LOW,
-                "low-impedance MPC: mass >= 5 kg, damping >= 500 Ns/m, no contact constraint",
+                "low-impedance MPC: mass and damping held at 5 kg and 500 Ns/m, no contact constraint",
                 "experiments/contact/low-impedance.toml",
                 include_str!("../../../experiments/contact/low-impedance.toml"),
             )?,
@@ -229,10 +229,17 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
         notes: vec![
             "Damping bound: eq. 20 asks D_z >= 2 zeta sqrt(M_z K_e) = 1905 Ns/m on 126 N/mm at the 5 kg mass floor \
              (zeta = 1.2). With the planner's default bounds (mass >= 7 kg, damping <= 2000 Ns/m) eq. 20 can only \
-             hold for K_e <= 2000^2 / (4 * 1.2^2 * 7) = 99 kN/m, so on 126 N/mm every plan was `softened`. Every \
-             contact condition ships damping <= 4000 Ns/m (K_e up to 556 kN/m at 5 kg) and a damping rate of \
+             hold for K_e <= 2000^2 / (4 * 1.2^2 * 7) = 99 kN/m, so on 126 N/mm every plan was `softened`. The \
+             constrained conditions ship damping <= 4000 Ns/m (K_e up to 556 kN/m at 5 kg) and a damping rate of \
              1000 Ns/m per MPC step, so the damping can reach 1905 Ns/m within two steps of the horizon that \
-             first sees the contact; the same bounds in all three conditions, so only the constraints differ."
+             first sees the contact."
+                .into(),
+            "Low impedance: \"the low impedance test condition kept the minimum mass 5 kg and damping 500 Ns/m\" \
+             (section 6.1) is read as the impedance held at that minimum (bounds 5-5.05 kg, 500-505 Ns/m): the \
+             planner plans the force reference only, while the constrained conditions start from the same floor \
+             and may raise the impedance. With the low-impedance condition free to raise its impedance too, its \
+             covariance and velocity costs raised the damping to about 1750 Ns/m before the touch and nothing \
+             oscillated on the stiff surface."
                 .into(),
         ],
     })
