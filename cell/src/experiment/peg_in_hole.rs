@@ -36,11 +36,12 @@ pub(crate) fn definition() -> Result<Definition, ExperimentError> {
             "experiments/peg-in-hole/modes.toml",
             include_str!("../../../experiments/peg-in-hole/modes.toml"),
         )?],
-        variants: vec![Variant::builtin(
+        variants: vec![aligning(Variant::builtin(
             "plate",
-            "plate with two holes 16 cm apart, left then right at 4 s (`peg-in-hole`)",
+            "plate with two holes 16 cm apart, left then right at 4 s (`peg-in-hole`), the person aligning the \
+             peg over the hole before pushing it in",
             "peg-in-hole",
-        )?],
+        )?)],
         scenario_mode: ScenarioMode::Replace,
         classify: None,
         teach: TeachPlan {
@@ -345,6 +346,19 @@ fn insertion_depth(d: &TrialData) -> Option<f64> {
     let (depth, over) = p.depth_over(end.position, hole);
     // Beside the hole the peg cannot be below the top; report the height above it.
     Some(if over { depth } else { depth.min(0.0) })
+}
+
+/// The person of the experiment's runs and demonstrations aligns the peg over the hole before pushing it in,
+/// as a person inserting a peg with 2 mm of clearance does: down only within 1.5 mm of the hole's axis, a stiffer
+/// arm across the insertion (1500 N/m against the pull's 400) and at least 4 N towards the hole until it is over
+/// it. Without it the person pushed down while still up to 1 cm off (the pull's waypoint tolerance) and the peg
+/// stood on the plate beside the hole. `comanip demo` keeps the scenario's person, who does not align.
+fn aligning(mut plate: Variant) -> Variant {
+    let person = &mut plate.scenario.person;
+    person.align_tolerance_m = Some(0.0015);
+    person.align_stiffness_n_per_m = Some(1500.0);
+    person.align_force_n = Some(4.0);
+    plate
 }
 
 fn hole_offset_at_end(d: &TrialData) -> Option<f64> {
