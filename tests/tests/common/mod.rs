@@ -16,7 +16,7 @@ pub struct ExperimentRun {
 /// Runs `comanip experiment name --trials trials --json` to the end; panics with its stderr if it fails. Every
 /// effect is printed with its numbers, so a failing assertion shows why.
 pub fn run_experiment(name: &str, trials: usize) -> ExperimentRun {
-    let out = tempfile::tempdir().unwrap();
+    let out = tempfile::tempdir().expect("a temporary output directory");
     let cell = format!("exp-{name}-{}", std::process::id());
     let result = Command::new(comanip_bin())
         .args([
@@ -33,16 +33,16 @@ pub fn run_experiment(name: &str, trials: usize) -> ExperimentRun {
         .env_remove("COMANIP_CONNECT")
         .stdin(Stdio::null())
         .output()
-        .unwrap();
+        .expect("run comanip experiment");
     assert!(
         result.status.success(),
         "{}",
         String::from_utf8_lossy(&result.stderr)
     );
     let report: serde_json::Value = serde_json::from_slice(&result.stdout).expect("one JSON object");
-    let full: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.path().join("report.json")).unwrap()).unwrap();
-    for e in full["effects"].as_array().unwrap() {
+    let written = std::fs::read(out.path().join("report.json")).expect("report.json written");
+    let full: serde_json::Value = serde_json::from_slice(&written).expect("report.json is JSON");
+    for e in full["effects"].as_array().expect("report.json has effects") {
         eprintln!("{}: {} ({})", e["holds"], e["claim"], e["detail"]);
     }
     assert_eq!(report["experiment"], name);
