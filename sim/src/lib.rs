@@ -36,7 +36,7 @@ pub use pacing::{Clock, MonotonicClock, Pacer, Tick};
 pub use person::Goal;
 pub use robot::{RobotCommand, RobotState};
 pub use scenario::{
-    Behaviour, ContactConfig, DT, DisturbanceConfig, EnvironmentConfig, GoalConfig, GoalSwitch, PersonConfig,
-    PersonVariation, RobotConfig, Scenario, ScenarioError, SensorConfig, TipShape, ToolConfig,
+    AlignConfig, Behaviour, ContactConfig, DT, DisturbanceConfig, EnvironmentConfig, GoalConfig, GoalSwitch,
+    PersonConfig, PersonVariation, RobotConfig, Scenario, ScenarioError, SensorConfig, TipShape, ToolConfig,
 };
 pub use sim::{GRAVITY, Sim, SimError, SimOutput, Truth, point_in_world};

@@ -36,7 +36,7 @@ pub(crate) struct Person {
     next_switch: usize,
     goal: usize,
     waypoint: usize,
-    /// Pulling: the hand is over the last waypoint (within `align_tolerance_m`) and goes down to it.
+    /// Pulling: the hand is over the last waypoint (within `person.align.tolerance_m`) and goes down to it.
     aligned: bool,
     segment: Option<Segment>,
     attractor: V3,
@@ -213,22 +213,19 @@ impl Person {
         }
 
         let mut spring = scale(sub(self.attractor, hand), self.cfg.stiffness_n_per_m);
-        if let Some(k) = self.cfg.align_stiffness_n_per_m
+        if let Some(align) = &self.cfg.align
             && self.aligning()
         {
             // Fine positioning over the hole: a stiffer arm across the insertion (co-contraction).
-            spring[0] = k * (self.attractor[0] - hand[0]);
-            spring[1] = k * (self.attractor[1] - hand[1]);
-        }
-        if let Some(floor) = self.cfg.align_force_n
-            && self.aligning()
-            && !self.aligned
-        {
+            if let Some(k) = align.stiffness_n_per_m {
+                spring[0] = k * (self.attractor[0] - hand[0]);
+                spring[1] = k * (self.attractor[1] - hand[1]);
+            }
             // Not over the hole yet: at least this much horizontal push towards it.
             let horizontal = spring[0].hypot(spring[1]);
-            if horizontal > 0.0 && horizontal < floor {
-                spring[0] *= floor / horizontal;
-                spring[1] *= floor / horizontal;
+            if !self.aligned && horizontal > 0.0 && horizontal < align.min_force_n {
+                spring[0] *= align.min_force_n / horizontal;
+                spring[1] *= align.min_force_n / horizontal;
             }
         }
         let damper = scale(sub(self.attractor_vel, hand_vel), self.cfg.damping_ns_per_m);
@@ -251,13 +248,10 @@ impl Person {
         }
     }
 
-    /// Pulling towards the last waypoint of a goal with alignment on (`align_tolerance_m`).
+    /// Pulling towards the last waypoint of a goal with alignment on (`person.align`).
     fn aligning(&self) -> bool {
         let last = self.goals[self.goal].waypoints.len() - 1;
-        self.cfg.behaviour == Behaviour::Pull
-            && self.cfg.align_tolerance_m.is_some()
-            && last > 0
-            && self.waypoint == last
+        self.cfg.behaviour == Behaviour::Pull && self.cfg.align.is_some() && last > 0 && self.waypoint == last
     }
 
     fn pull(&mut self, hand: V3) {
@@ -271,7 +265,7 @@ impl Person {
         self.attractor_vel = [0.0; 3];
         // Aligning before the insertion: the last waypoint's height only once the hand is over it.
         let last = waypoints.len() - 1;
-        if let Some(align) = self.cfg.align_tolerance_m
+        if let Some(align) = self.cfg.align.as_ref().map(|a| a.tolerance_m)
             && self.aligning()
         {
             // Hysteresis: down within `align`, back up beyond twice that.
@@ -340,8 +334,13 @@ mod tests {
     fn pulling_into_the_hole_waits_until_the_hand_is_over_it() {
         let scenario = crate::Scenario::builtin("peg-in-hole").unwrap();
         let mut cfg = scenario.person.clone();
-        cfg.align_tolerance_m = Some(0.002);
+        cfg.align = Some(crate::scenario::AlignConfig {
+            tolerance_m: 0.002,
+            stiffness_n_per_m: Some(1500.0),
+            min_force_n: 4.0,
+        });
         cfg.noise_n = 0.0;
+        cfg.damping_ns_per_m = 0.0;
         cfg.variation = Default::default();
         let seed = |k| ChaCha8Rng::seed_from_u64(k);
         let mut person = Person::new(&cfg, &mut seed(1), seed(2));
@@ -351,14 +350,28 @@ mod tests {
         // At the waypoint above the hole: the last one is taken.
         person.step(t, above, [0.0; 3]);
         let at = |dx: f64| [last[0] + dx, last[1], above[2] - 0.01];
-        // 5 mm off: the person holds the height above the hole while centring the peg.
-        assert_eq!(person.step(t, at(0.005), [0.0; 3]).attractor[2], above[2]);
-        // Within 2 mm: down into the hole; still down at 3 mm (hysteresis), up again beyond 4 mm.
-        assert_eq!(person.step(t, at(0.0015), [0.0; 3]).attractor[2], last[2]);
+        // 5 mm off: the person holds the height above the hole while centring the peg, with the stiffer arm
+        // (1500 N/m x 5 mm = 7.5 N towards the hole).
+        let s = person.step(t, at(0.005), [0.0; 3]);
+        assert_eq!(s.attractor[2], above[2]);
+        assert!((s.force[0] + 7.5).abs() < 1e-9, "{:?}", s.force);
+        // 2.5 mm off: the spring's 3.75 N is raised to the 4 N floor.
+        let s = person.step(t, at(0.0025), [0.0; 3]);
+        assert!((s.force[0] + 4.0).abs() < 1e-9, "{:?}", s.force);
+        // Within 2 mm: down into the hole, the stiff spring alone (2.25 N across against 400 N/m x 8 cm down,
+        // the whole saturated at max_force_n); still down at 3 mm (hysteresis), up beyond 4 mm.
+        let s = person.step(t, at(0.0015), [0.0; 3]);
+        assert_eq!(s.attractor[2], last[2]);
+        let down = cfg.stiffness_n_per_m * (last[2] - (above[2] - 0.01));
+        assert!(
+            (s.force[0] / s.force[2] - (-2.25 / down)).abs() < 1e-9,
+            "{:?}",
+            s.force
+        );
         assert_eq!(person.step(t, at(0.003), [0.0; 3]).attractor[2], last[2]);
         assert_eq!(person.step(t, at(0.0045), [0.0; 3]).attractor[2], above[2]);
-        // Without the setting, the last waypoint throughout.
-        cfg.align_tolerance_m = None;
+        // Without it, the last waypoint throughout.
+        cfg.align = None;
         let mut person = Person::new(&cfg, &mut seed(1), seed(2));
         person.step(t, above, [0.0; 3]);
         assert_eq!(person.step(t, at(0.005), [0.0; 3]).attractor[2], last[2]);

@@ -287,19 +287,10 @@ pub struct PersonConfig {
     pub speed_m_s: f64,
     /// Distance at which the next waypoint is taken when pulling, m.
     pub waypoint_tolerance_m: f64,
-    /// When pulling towards a goal's last waypoint, the person keeps the hand at the height of the waypoint
-    /// before it until the hand is within this horizontal distance of the last one, as a person aligns a peg
-    /// over its hole before pushing it in (and lifts again when it drifts further off), m. Absent: no alignment.
+    /// Pulling towards a goal's last waypoint, the person aligns first (a peg over its hole); absent: no
+    /// alignment.
     #[serde(default)]
-    pub align_tolerance_m: Option<f64>,
-    /// The arm's horizontal stiffness while aligning and inserting (with `align_tolerance_m`), N/m: a person
-    /// stiffens the arm for fine positioning. Absent: `stiffness_n_per_m`.
-    #[serde(default)]
-    pub align_stiffness_n_per_m: Option<f64>,
-    /// The least horizontal push towards the last waypoint while aligning and not yet over it, N: a person
-    /// pushes a peg that does not line up harder rather than waiting. Absent: the spring alone.
-    #[serde(default)]
-    pub align_force_n: Option<f64>,
+    pub align: Option<AlignConfig>,
     /// Initial shoulder position, world frame, m.
     pub shoulder_m: [f64; 3],
     /// Upper arm length, m.
@@ -314,6 +305,24 @@ pub struct PersonConfig {
     /// How the person's demonstrations differ from trial to trial (seeded); default: not at all.
     #[serde(default)]
     pub variation: PersonVariation,
+}
+
+/// How the person aligns a peg over its hole before pushing it in, pulling towards a goal's last waypoint: the hand
+/// stays at the height of the waypoint before it until it is within `tolerance_m` of the last one horizontally,
+/// goes down from there, and up again beyond twice that.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlignConfig {
+    /// Horizontal distance from the last waypoint within which the hand goes down to it, m.
+    pub tolerance_m: f64,
+    /// The arm's horizontal stiffness while aligning and inserting, N/m: a person stiffens the arm for fine
+    /// positioning. Absent: `stiffness_n_per_m`.
+    #[serde(default)]
+    pub stiffness_n_per_m: Option<f64>,
+    /// The least horizontal push towards the last waypoint while not yet over it, N: a person pushes a peg that
+    /// does not line up harder rather than waiting. Default 0 (the spring alone).
+    #[serde(default)]
+    pub min_force_n: f64,
 }
 
 /// Seeded trial-to-trial variation of the person, as between a person's demonstrations: each trial draws
@@ -746,14 +755,12 @@ impl PersonConfig {
             1.0,
             "m",
         )?;
-        if let Some(align) = self.align_tolerance_m {
-            range("person.align_tolerance_m", align, 0.0001, 0.1, "m")?;
-        }
-        if let Some(k) = self.align_stiffness_n_per_m {
-            range("person.align_stiffness_n_per_m", k, 0.0, 1e5, "N/m")?;
-        }
-        if let Some(f) = self.align_force_n {
-            range("person.align_force_n", f, 0.0, 100.0, "N")?;
+        if let Some(a) = &self.align {
+            range("person.align.tolerance_m", a.tolerance_m, 0.0001, 0.1, "m")?;
+            if let Some(k) = a.stiffness_n_per_m {
+                range("person.align.stiffness_n_per_m", k, 0.0, 1e5, "N/m")?;
+            }
+            range("person.align.min_force_n", a.min_force_n, 0.0, 100.0, "N")?;
         }
         vector("person.shoulder_m", &self.shoulder_m, 10.0, "m")?;
         range("person.upper_arm_m", self.upper_arm_m, 0.1, 1.0, "m")?;

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use comanip_sim::{EnvironmentConfig, Scenario};
+use comanip_sim::{AlignConfig, EnvironmentConfig, Scenario};
 
 use super::plot::{Line, Panel, draw};
 use super::stats::{grid, mean_band};
@@ -354,10 +354,11 @@ fn insertion_depth(d: &TrialData) -> Option<f64> {
 /// it. Without it the person pushed down while still up to 1 cm off (the pull's waypoint tolerance) and the peg
 /// stood on the plate beside the hole. `comanip demo` keeps the scenario's person, who does not align.
 fn aligning(mut plate: Variant) -> Variant {
-    let person = &mut plate.scenario.person;
-    person.align_tolerance_m = Some(0.0015);
-    person.align_stiffness_n_per_m = Some(1500.0);
-    person.align_force_n = Some(4.0);
+    plate.scenario.person.align = Some(AlignConfig {
+        tolerance_m: 0.0015,
+        stiffness_n_per_m: Some(1500.0),
+        min_force_n: 4.0,
+    });
     plate
 }
 
