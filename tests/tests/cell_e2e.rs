@@ -5,7 +5,9 @@
 //! hold when the wrench turns to NaN.
 //!
 //! Needs the release binary: `cargo build --release -p comanip` first (it is looked up beside this test's
-//! executable). Each test has its own router and cell name, so the tests may run in parallel.
+//! executable). Each test has its own router and cell name, but the cells run one at a time ([`ONE_CELL`]): six
+//! cells of seven processes each at once starved a 2-core machine, whose driver then stopped on stale states and
+//! the stiff-contact test lost its contact.
 
 #![allow(clippy::unwrap_used)]
 
@@ -33,6 +35,9 @@ const MAX_ANGULAR_ACCELERATION: f64 = 5.0;
 /// ISO/TS 15066 transient contact limit for the hand, N: the contact force the cell must stay below.
 const HAND_FORCE_LIMIT_N: f64 = 140.0;
 
+/// Held by each [`Cell`] while it lives: one cell of this test binary runs at a time.
+static ONE_CELL: Mutex<()> = Mutex::new(());
+
 /// One cell: a router, a bus in this process, the service processes and their config/log directory.
 struct Cell {
     name: String,
@@ -41,10 +46,14 @@ struct Cell {
     bus: Bus,
     procs: BTreeMap<&'static str, Proc>,
     _router: Proc,
+    // Last, so that it is released after the processes are gone (a failed test's panic poisons it; the next
+    // cell takes it all the same).
+    _one_cell: std::sync::MutexGuard<'static, ()>,
 }
 
 impl Cell {
     fn new(name: &str) -> Self {
+        let one_cell = ONE_CELL.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         let (router, endpoint) = router();
         let bus = Bus::open(&ConnectArgs {
             connect: vec![endpoint.clone()],
@@ -59,6 +68,7 @@ impl Cell {
             bus,
             procs: BTreeMap::new(),
             _router: router,
+            _one_cell: one_cell,
         }
     }
 
