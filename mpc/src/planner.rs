@@ -247,6 +247,21 @@ impl ResidualRows {
     }
 }
 
+/// A stage's GP variance Hessian (`hessian[i][j][l]` = d^2 Sigma_f,i / dx_j dx_l) and the pose it was taken at.
+#[derive(Debug, Clone, Copy, Default)]
+struct VarianceHessian {
+    pose: [f64; MAX_DIM],
+    valid: bool,
+    /// The call (`Planner::calls`) that last used it.
+    call: u64,
+    hessian: [[[f64; MAX_DIM]; MAX_DIM]; MAX_DIM],
+}
+
+/// A stage's variance Hessian is taken again once its pose moved by more than this (m) on some axis: with the
+/// kernels' length scales of 1.3 cm and more (the hard set's fits) it changes by a few per cent over it, and
+/// the QP only needs the curvature's size (the line search and the KKT test use the exact gradient).
+const HVAR_REUSE: f64 = 5e-4;
+
 /// Objective, merit and constraint values of one trajectory.
 #[derive(Debug, Clone, Copy, Default)]
 struct Eval {
@@ -302,6 +317,10 @@ pub struct Planner {
     plan: Plan,
     plan_objective_estimate: f64,
     residuals: ResidualRows,
+    /// Per stage (`md * h + k - 1`), the GP variance Hessian of the stage curvature.
+    hvar_cache: Vec<VarianceHessian>,
+    /// Calls of [`Planner::solve`] so far.
+    calls: u64,
     trace: Vec<IterationRecord>,
     last_alpha: f64,
     last_trials: usize,
@@ -431,6 +450,8 @@ impl Planner {
             ipm,
             plan_objective_estimate: 1.0,
             residuals: ResidualRows::new(nz),
+            hvar_cache: vec![VarianceHessian::default(); modes * h],
+            calls: 0,
             trace: Vec::with_capacity(settings.solver.max_iterations + 1),
             last_alpha: 0.0,
             last_trials: 0,
@@ -536,6 +557,7 @@ impl Planner {
     pub fn solve(&mut self, inp: &PlannerInput) -> Result<&Plan, PlannerError> {
         self.check_input(inp)?;
         let t0 = Instant::now();
+        self.calls += 1;
         let n = self.n;
         self.x0 = StochasticState::deterministic(n, inp.pose, inp.velocity);
         let bs: f64 = inp.belief.iter().sum();
@@ -1214,15 +1236,7 @@ impl Planner {
                 // Human joint torque, eq. 15 with f_H = D v.
                 if w.joint_torque.enabled {
                     let jt = &w.joint_torque;
-                    let hand = [st.pose[0], st.pose[1], st.pose[2]];
-                    let (q, jp) = arm_point(&jt.arm, &hand);
-                    let f = [
-                        adm.damping[0] * st.velocity[0],
-                        adm.damping[1] * st.velocity[1],
-                        adm.damping[2] * st.velocity[2],
-                    ];
-                    let mut tj = jt.arm.torque_jacobians(&q, &f);
-                    tj.wrt_position = chain_position(&tj.wrt_position, &jp);
+                    let (q, jp, tj) = hand_torque(&jt.arm, &st, &adm);
                     for t in 0..4 {
                         if jt.weights[t] == 0.0 {
                             continue;
@@ -1275,6 +1289,9 @@ impl Planner {
                 }
             }
         }
+        // With the stage curvature (`solver.stage_curvature`) the chain term below is added, with the complete
+        // costates, by `add_stage_curvature`, together with the second-order terms it lacks.
+        let chain_here = !self.stage_curvature_on();
         // Covariance trace through the force variance along the path: the trace is linear in the covariance,
         // which is linear in the force variances `Sigma_f(x_k)` with weights `W_k >= 0` (the adjoint of the
         // covariance recursion), so Gauss-Newton sees no curvature in the poses. With a GP of low noise the
@@ -1283,7 +1300,7 @@ impl Planner {
         // gradient is in the QP already, through the covariance sensitivities).
         for md in 0..self.modes {
             let bw = self.belief[md];
-            if bw <= 0.0 {
+            if bw <= 0.0 || !chain_here {
                 continue;
             }
             for i in 0..n {
@@ -1302,17 +1319,7 @@ impl Planner {
                             next[c] += jac.wrt_cov[r][c] * lambda[r];
                         }
                     }
-                    let p = self.preds[md * (h + 1) + k];
-                    let sd = p.variance[i].max(1e-4).sqrt();
-                    row[..nz].fill(0.0);
-                    let mut any = false;
-                    for j in 0..n {
-                        let gj = p.variance_grad[i][j] / (2.0 * sd);
-                        if gj != 0.0 {
-                            axpy(&mut row[..nz], gj, self.g_row(md, k, j));
-                            any = true;
-                        }
-                    }
+                    let any = self.std_dev_row(md, k, i, &mut row);
                     // Skip a curvature below 1e-6 in the QP's scaled units (the force reference's input cost
                     // alone is 0.2 there): a flat variance (a noisy GP) adds a product row for nothing.
                     let scaled: f64 = (0..nz).map(|c| (row[c] * self.scale[c]).powi(2)).sum();
@@ -1540,6 +1547,11 @@ impl Planner {
             }
         }
         debug_assert_eq!(rix, m);
+        if !chain_here {
+            let mut cache = std::mem::take(&mut self.hvar_cache);
+            self.add_stage_curvature(&mut qp, &mut res, &mut row, &mut cache);
+            self.hvar_cache = cache;
+        }
         res.flush(&mut qp);
         self.residuals = res;
         // Symmetrise, scale, bounds, regularise.
@@ -1578,6 +1590,302 @@ impl Planner {
         }
         self.row = row;
         self.qp = qp;
+    }
+
+    /// `row` = the gradient of the force variance's standard deviation (at least 1e-2 N) of axis i at stage k
+    /// of mode md in the decision vector (through the pose rows of `G_k`); false if it is zero.
+    fn std_dev_row(&self, md: usize, k: usize, i: usize, row: &mut [f64]) -> bool {
+        let p = &self.preds[md * (self.h + 1) + k];
+        let sd = p.variance[i].max(1e-4).sqrt();
+        row[..self.nz].fill(0.0);
+        let mut any = false;
+        for j in 0..self.n {
+            let gj = p.variance_grad[i][j] / (2.0 * sd);
+            if gj != 0.0 {
+                axpy(&mut row[..self.nz], gj, self.g_row(md, k, j));
+                any = true;
+            }
+        }
+        any
+    }
+
+    /// The stage curvature applies to converge mode with the Gauss-Newton Hessian: in RTI mode (one step per
+    /// call) its larger curvature shortened the steps, and the built-in problem's RTI plans at H = 20 fell
+    /// behind the optimum (mpc/README.md, "Stage curvature").
+    fn stage_curvature_on(&self) -> bool {
+        self.s.solver.stage_curvature
+            && self.s.solver.hessian == HessianKind::GaussNewton
+            && self.s.solver.mode == SolveMode::Converge
+    }
+
+    /// The positive part of the second-order terms Gauss-Newton leaves out, stage by stage in the pose
+    /// (`solver.stage_curvature`). With the costates `lambda_k = grad_s c_k + A_k^T lambda_k+1` of each
+    /// mode (every cost's gradient in the state, and the chance and well-damped rows with the last QP's
+    /// multipliers), the exact Hessian of the condensed Lagrangian in the pose `x_k` of stage k adds to
+    /// Gauss-Newton
+    ///
+    /// `E_k = sum_i (2 b w_f f_i + lambda_k+1 . dF/df_i) Hess mu_i + (b w_s + W_i) Hess Sigma_f,i - (the
+    /// Gauss-Newton parts of the variance terms) + chance row's multiplier times its Hessian`,
+    ///
+    /// `W_i = lambda_k+1 . dF/dSigma_f,i` (the covariance recursion's weight of the force variance). Each
+    /// `E_k` (n x n) is projected onto the PSD cone by its eigenvalues and added through the pose rows of
+    /// the sensitivities `G_k` (products of the stage's pose Jacobian with itself: the curvature of the
+    /// dynamics in the impedance and the cross terms stay out). The GP mean's Hessian is the model's; the
+    /// variance's is a forward difference of its gradient (n more predictions per stage, only where a
+    /// variance term has weight). Also adds the covariance trace's Gauss-Newton term through the force
+    /// variance (`W_i (sqrt Sigma_f)^2`, see `build_qp`). Allocation-free.
+    fn add_stage_curvature(
+        &self,
+        qp: &mut DenseQp,
+        res: &mut ResidualRows,
+        row: &mut [f64],
+        cache: &mut [VarianceHessian],
+    ) {
+        const NS: usize = 5 * MAX_DIM;
+        let (n, h, nz) = (self.n, self.h, self.nz);
+        let w = &self.s.costs;
+        let jt = &w.joint_torque;
+        let chance_axes = self.s.chance.axes.iter().filter(|a| **a).count();
+        let wd_axes = self.s.well_damped.axes.iter().filter(|a| **a).count();
+        let z2 = 4.0 * self.s.well_damped.zeta.powi(2);
+        let multiplier = |j: usize, cap: f64| -> f64 {
+            let l = self.sol.lambda.get(j).copied().unwrap_or(0.0);
+            if l.is_finite() { l.clamp(0.0, cap) } else { 0.0 }
+        };
+        let scaled_norm = |row: &[f64]| -> f64 { (0..nz).map(|c| (row[c] * self.scale[c]).powi(2)).sum() };
+        let mut pp = ForcePrediction::zeros(n, n);
+        // Any variance term: the covariance recursion's (through a covariance cost), the variance cost's or the
+        // chance row's.
+        let var_terms = (0..n).any(|i| {
+            w.covariance_position[i] != 0.0 || w.covariance_velocity[i] != 0.0 || w.force_variance[i] != 0.0
+        }) || self.s.chance.enabled
+            || (jt.enabled && jt.velocity_variance);
+        for md in 0..self.modes {
+            let bw = self.belief[md];
+            if bw <= 0.0 {
+                continue;
+            }
+            // The variance's Hessian at every stage's pose, kept per stage while the pose stays within
+            // `HVAR_REUSE` of where it was taken (iterations of a call, a tool at rest), or taken over from the
+            // next stage of the previous call (the warm start's shift), in ascending order so that one is
+            // still the previous call's.
+            if var_terms {
+                for k in 1..=h {
+                    let pose = self.states[md * h + k - 1].pose;
+                    let near = |e: &VarianceHessian| {
+                        e.valid && (0..n).all(|j| (pose[j] - e.pose[j]).abs() <= HVAR_REUSE)
+                    };
+                    let idx = md * h + k - 1;
+                    if near(&cache[idx]) {
+                        cache[idx].call = self.calls;
+                        continue;
+                    }
+                    if k < h && cache[idx + 1].call != self.calls && near(&cache[idx + 1]) {
+                        cache[idx] = cache[idx + 1];
+                        cache[idx].call = self.calls;
+                        continue;
+                    }
+                    const STEP: f64 = 1e-5;
+                    let p = &self.preds[md * (h + 1) + k];
+                    let entry = &mut cache[idx];
+                    for l in 0..n {
+                        let mut x = pose;
+                        x[l] += STEP;
+                        self.model.predict(md, &x[..n], &mut pp);
+                        for i in 0..n {
+                            for j in 0..n {
+                                entry.hessian[i][j][l] =
+                                    (pp.variance_grad[i][j] - p.variance_grad[i][j]) / STEP;
+                            }
+                        }
+                    }
+                    entry.pose = pose;
+                    entry.valid = true;
+                    entry.call = self.calls;
+                }
+            }
+            // lambda_{k+1}, then lambda_k.
+            let mut lam_next = [0.0; NS];
+            for k in (1..=h).rev() {
+                let st = &self.states[md * h + k - 1];
+                let p = &self.preds[md * (h + 1) + k];
+                let adm = self.impedance_at(&self.z, k - 1);
+                let fr = &self.z[(k - 1) * n..k * n];
+                // Direct gradient of stage k's costs and rows in its state.
+                let mut g = [0.0; NS];
+                let mut e = [[0.0; MAX_DIM]; MAX_DIM];
+                let mut var_coef = [0.0; MAX_DIM];
+                let mut var_gn = [0.0; MAX_DIM];
+                for i in 0..n {
+                    g[n + i] += 2.0 * bw * w.velocity[i] * st.velocity[i];
+                    g[2 * n + 3 * i] += bw * w.covariance_position[i];
+                    g[2 * n + 3 * i + 2] += bw * w.covariance_velocity[i];
+                    let f = match w.force_cost {
+                        ForceCost::Mean => p.mean[i],
+                        ForceCost::MatchForceSetpoint => p.mean[i] + fr[i],
+                    };
+                    let cf = 2.0 * bw * w.force_mean[i] * f;
+                    let cs = bw * w.force_variance[i];
+                    for j in 0..n {
+                        g[j] += cf * p.mean_grad[i][j] + cs * p.variance_grad[i][j];
+                        for l in 0..n {
+                            e[j][l] += cf * p.mean_hessian[i][j][l];
+                        }
+                    }
+                    var_coef[i] += cs;
+                    // Gauss-Newton of `w_s (sqrt Sigma_f)^2` (build_qp): `w_s grad Sigma grad Sigma^T / (2 Sigma)`.
+                    var_gn[i] += cs / (2.0 * p.variance[i].max(1e-12));
+                }
+                if jt.enabled && n == 3 {
+                    let (q, _, tj) = hand_torque(&jt.arm, st, &adm);
+                    for t in 0..4 {
+                        let c = 2.0 * bw * jt.weights[t] * tj.torque[t];
+                        for j in 0..3 {
+                            g[j] += c * tj.wrt_position[t][j];
+                            g[n + j] += c * tj.wrt_force[t][j] * adm.damping[j];
+                        }
+                    }
+                    if jt.velocity_variance {
+                        let jm = jt.arm.jacobian(&q);
+                        for i in 0..3 {
+                            for t in 0..4 {
+                                g[2 * n + 3 * i + 2] +=
+                                    bw * jt.weights[t] * (jm[i][t] * adm.damping[i]).powi(2);
+                            }
+                        }
+                    }
+                }
+                // Rows (Lagrangian terms; the penalties are not belief-weighted).
+                let mut chance_lam = [0.0; MAX_DIM];
+                if k == h && self.s.chance.enabled {
+                    let mut rix = md * chance_axes;
+                    for i in 0..n {
+                        if !self.s.chance.axes[i] {
+                            continue;
+                        }
+                        let lam = multiplier(rix, self.s.chance.penalty);
+                        rix += 1;
+                        let sd = p.variance[i].max(1e-12).sqrt();
+                        for j in 0..n {
+                            g[j] +=
+                                lam * (p.mean_grad[i][j] + self.kappa * p.variance_grad[i][j] / (2.0 * sd));
+                            for l in 0..n {
+                                e[j][l] += lam * p.mean_hessian[i][j][l];
+                            }
+                        }
+                        chance_lam[i] = lam;
+                    }
+                }
+                if self.s.well_damped.enabled {
+                    let mut rix = self.n_chance + (md * h + k - 1) * wd_axes;
+                    let adm_c = self.impedance_at(&self.z, k.min(h - 1));
+                    for i in 0..n {
+                        if !self.s.well_damped.axes[i] {
+                            continue;
+                        }
+                        let lam = multiplier(rix, self.s.well_damped.penalty);
+                        rix += 1;
+                        let dke = smooth_stiffness(p, i).1;
+                        let c = lam * z2 * adm_c.mass[i] / adm_c.damping[i] * dke;
+                        for j in 0..n {
+                            g[j] += c * p.mean_hessian[i][i][j];
+                        }
+                    }
+                }
+                // The transition k -> k+1 (the prediction at x_k drives it): lambda_{k+1} . d^2 F / dx^2.
+                if k < h {
+                    let jac = &self.jacs[md * h + k];
+                    for i in 0..n {
+                        // dF/df_i = -dF/df_r,i.
+                        let cm = -(lam_next[i] * jac.mean_wrt_force_reference[i][0]
+                            + lam_next[n + i] * jac.mean_wrt_force_reference[i][1]);
+                        for j in 0..n {
+                            for l in 0..n {
+                                e[j][l] += cm * p.mean_hessian[i][j][l];
+                            }
+                        }
+                        let wi: f64 = (0..3)
+                            .map(|r| lam_next[2 * n + 3 * i + r] * jac.cov_axis[i].wrt_force_variance[r])
+                            .sum();
+                        var_coef[i] += wi;
+                        // The covariance trace's Gauss-Newton term through the force variance, as in build_qp.
+                        if wi > 0.0 {
+                            let any = self.std_dev_row(md, k, i, row);
+                            if any && 2.0 * wi * scaled_norm(&row[..]) >= 1e-6 {
+                                res.add_curvature(qp, &row[..], wi);
+                                var_gn[i] += wi / (2.0 * p.variance[i].max(1e-4));
+                            }
+                        }
+                    }
+                }
+                // The variance terms: `c Hess Sigma_f - (their Gauss-Newton part)`, and the chance row's
+                // `kappa Hess sqrt(Sigma_f)`.
+                let need_var = (0..n).any(|i| var_coef[i] != 0.0 || chance_lam[i] > 0.0);
+                if need_var && var_terms {
+                    let hv = &cache[md * h + k - 1].hessian;
+                    for i in 0..n {
+                        let sd = p.variance[i].max(1e-12).sqrt();
+                        let c = var_coef[i] + chance_lam[i] * self.kappa / (2.0 * sd);
+                        let c_gn = var_gn[i] + chance_lam[i] * self.kappa / (4.0 * sd * sd * sd);
+                        if c == 0.0 && c_gn == 0.0 {
+                            continue;
+                        }
+                        let gv = &p.variance_grad[i];
+                        for j in 0..n {
+                            for l in 0..n {
+                                let hjl = 0.5 * (hv[i][j][l] + hv[i][l][j]);
+                                e[j][l] += c * hjl - c_gn * gv[j] * gv[l];
+                            }
+                        }
+                    }
+                }
+                // PSD part of E, through the pose rows of G_k.
+                if e[..n].iter().all(|r| r[..n].iter().all(|v| v.is_finite())) {
+                    let (vals, vecs) = sym_eigen(&e, n);
+                    for a in 0..n {
+                        if vals[a] <= 0.0 {
+                            continue;
+                        }
+                        row[..nz].fill(0.0);
+                        for j in 0..n {
+                            if vecs[j][a] != 0.0 {
+                                axpy(&mut row[..nz], vecs[j][a], self.g_row(md, k, j));
+                            }
+                        }
+                        if vals[a] * scaled_norm(&row[..]) >= 1e-6 {
+                            res.add_curvature(qp, &row[..], 0.5 * vals[a]);
+                        }
+                    }
+                }
+                // lambda_k = g_k + A_k^T lambda_{k+1}.
+                let mut lam = g;
+                if k < h {
+                    let jac = &self.jacs[md * h + k];
+                    for c in 0..2 * n {
+                        let mut v = 0.0;
+                        for r in 0..2 * n {
+                            v += jac.mean_wrt_mean[r][c] * lam_next[r];
+                        }
+                        lam[c] += v;
+                    }
+                    for i in 0..n {
+                        for r in 0..3 {
+                            let ln = lam_next[2 * n + 3 * i + r];
+                            if ln == 0.0 {
+                                continue;
+                            }
+                            for j in 0..n {
+                                lam[j] += jac.cov_wrt_pose[i][r][j] * ln;
+                            }
+                            for c in 0..3 {
+                                lam[2 * n + 3 * i + c] += jac.cov_axis[i].wrt_cov[r][c] * ln;
+                            }
+                        }
+                    }
+                }
+                lam_next = lam;
+            }
+        }
     }
 
     /// Replaces the QP's Hessian by the exact Hessian of the Lagrangian `f + sum lambda_j c_j` (scaled units)
@@ -2040,6 +2348,26 @@ fn arm_point(arm: &comanip_models::HumanArm, hand: &[f64; 3]) -> ([f64; 4], [[f6
 }
 
 /// `m . jp` for a 4x3 torque-position Jacobian.
+/// The arm's joint angles at the tool point of `st` (projected onto the reachable shell), that point's
+/// Jacobian in the tool position, and the torque Jacobians of the hand force `D v` (eq. 15), chained to the
+/// tool position.
+fn hand_torque(
+    arm: &comanip_models::HumanArm,
+    st: &StochasticState,
+    adm: &Admittance,
+) -> ([f64; 4], [[f64; 3]; 3], comanip_models::TorqueJacobians) {
+    let hand = [st.pose[0], st.pose[1], st.pose[2]];
+    let (q, jp) = arm_point(arm, &hand);
+    let f = [
+        adm.damping[0] * st.velocity[0],
+        adm.damping[1] * st.velocity[1],
+        adm.damping[2] * st.velocity[2],
+    ];
+    let mut tj = arm.torque_jacobians(&q, &f);
+    tj.wrt_position = chain_position(&tj.wrt_position, &jp);
+    (q, jp, tj)
+}
+
 fn chain_position(m: &[[f64; 3]; 4], jp: &[[f64; 3]; 3]) -> [[f64; 3]; 4] {
     let mut out = [[0.0; 3]; 4];
     for t in 0..4 {
@@ -2086,6 +2414,61 @@ fn psd2(a: f64, b: f64, c: f64) -> [f64; 3] {
     [l1 * vx * vx / nn, l1 * vx * vy / nn, l1 * vy * vy / nn]
 }
 
+/// Eigenvalues and eigenvectors (columns of the second result) of the symmetric `n x n` block of `a`, by
+/// cyclic Jacobi rotations (n <= 6; allocation-free).
+fn sym_eigen(a: &[[f64; MAX_DIM]; MAX_DIM], n: usize) -> ([f64; MAX_DIM], [[f64; MAX_DIM]; MAX_DIM]) {
+    let mut m = *a;
+    let mut v = [[0.0; MAX_DIM]; MAX_DIM];
+    for i in 0..n {
+        v[i][i] = 1.0;
+    }
+    for _sweep in 0..30 {
+        let mut off = 0.0;
+        let mut diag = 0.0;
+        for p in 0..n {
+            diag += m[p][p] * m[p][p];
+            for q in p + 1..n {
+                off += m[p][q] * m[p][q];
+            }
+        }
+        if off <= 1e-30 * diag || off == 0.0 {
+            break;
+        }
+        for p in 0..n {
+            for q in p + 1..n {
+                if m[p][q] == 0.0 {
+                    continue;
+                }
+                let theta = (m[q][q] - m[p][p]) / (2.0 * m[p][q]);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for k in 0..n {
+                    let (mkp, mkq) = (m[k][p], m[k][q]);
+                    m[k][p] = c * mkp - s * mkq;
+                    m[k][q] = s * mkp + c * mkq;
+                }
+                for k in 0..n {
+                    let (mpk, mqk) = (m[p][k], m[q][k]);
+                    m[p][k] = c * mpk - s * mqk;
+                    m[q][k] = s * mpk + c * mqk;
+                }
+                for k in 0..n {
+                    let (vkp, vkq) = (v[k][p], v[k][q]);
+                    v[k][p] = c * vkp - s * vkq;
+                    v[k][q] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    let mut vals = [0.0; MAX_DIM];
+    for i in 0..n {
+        vals[i] = m[i][i];
+    }
+    (vals, v)
+}
+
 /// The change from `cur` nearest to `delta` that keeps `cur + change` in `[lo, hi]` within `+-rate`.
 fn range_step(cur: f64, delta: f64, lo: f64, hi: f64, rate: f64) -> f64 {
     let target = if cur < lo {
@@ -2124,5 +2507,44 @@ fn add_flat(s: &mut StochasticState, d: &[f64], n: usize) {
         s.covariance[i].pos += d[2 * n + 3 * i];
         s.covariance[i].cross += d[2 * n + 3 * i + 1];
         s.covariance[i].vel += d[2 * n + 3 * i + 2];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `V diag(vals) V^T` rebuilds the matrix and `V` is orthonormal, for a 3x3 and an indefinite 6x6.
+    #[test]
+    fn sym_eigen_decomposes() {
+        let mut cases = Vec::new();
+        let mut a = [[0.0; MAX_DIM]; MAX_DIM];
+        a[0] = [4.0, 1.0, -2.0, 0.0, 0.0, 0.0];
+        a[1] = [1.0, -3.0, 0.5, 0.0, 0.0, 0.0];
+        a[2] = [-2.0, 0.5, 1e-3, 0.0, 0.0, 0.0];
+        cases.push((a, 3));
+        let mut b = [[0.0; MAX_DIM]; MAX_DIM];
+        for i in 0..6 {
+            for j in 0..6 {
+                b[i][j] = ((i * 7 + j * 3) % 5) as f64 - 2.0 + ((j * 7 + i * 3) % 5) as f64 - 2.0;
+            }
+        }
+        cases.push((b, 6));
+        for (a, n) in cases {
+            let (vals, v) = sym_eigen(&a, n);
+            for i in 0..n {
+                for j in 0..n {
+                    let rebuilt: f64 = (0..n).map(|k| v[i][k] * vals[k] * v[j][k]).sum();
+                    assert!(
+                        (rebuilt - a[i][j]).abs() < 1e-10,
+                        "({i}, {j}): {rebuilt} vs {}",
+                        a[i][j]
+                    );
+                    let dot: f64 = (0..n).map(|k| v[k][i] * v[k][j]).sum();
+                    assert!((dot - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+                }
+            }
+            assert!(vals[..n].iter().any(|v| *v < 0.0), "the cases are indefinite");
+        }
     }
 }

@@ -313,6 +313,13 @@ pub struct SolverSettings {
     /// SQP's Gauss-Newton model sees one side only and the line search stalls (mpc/README.md, "Hard
     /// problems"). Default 1e-5 (10 um: the force error at the kink is `c2 w ln 2`, 0.9 N at 126 N/mm).
     pub kink_width: f64,
+    /// Adds to the Gauss-Newton Hessian, stage by stage, the positive part of the second-order terms it
+    /// leaves out in the pose: the GP mean's Hessian through the force-mean cost and through the dynamics
+    /// (weighted by the costates of the mean), and the GP variance's Hessian (by differences of its
+    /// gradient) through the variance cost, the covariance recursion and the chance row. Where the
+    /// Gauss-Newton model underestimates the curvature the SQP converged only linearly (mpc/README.md,
+    /// "Stage curvature"). Converge mode only (RTI keeps Gauss-Newton). Default true.
+    pub stage_curvature: bool,
 }
 
 impl Default for SolverSettings {
@@ -327,6 +334,7 @@ impl Default for SolverSettings {
             hessian: HessianKind::GaussNewton,
             rti_line_search: true,
             kink_width: 1e-5,
+            stage_curvature: true,
         }
     }
 }

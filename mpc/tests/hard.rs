@@ -115,6 +115,29 @@ fn per_step_well_damped_replay_converges_and_never_fails() {
     assert!(ok * 100 >= 99 * st.len(), "{ok} of {}", st.len());
 }
 
+/// The model-variance row (a low-noise GP's variance costed) converged only linearly with Gauss-Newton: its
+/// Hessian misses the variance's curvature through the covariance recursion and the variance cost. The stage
+/// curvature (`solver.stage_curvature`, default on) adds it; within the default 20 iterations most solves that
+/// hit the limit now converge (the benchmark: 81.5 -> 99 % on this problem).
+#[test]
+fn stage_curvature_converges_the_model_variance_row() {
+    let (model, mut file) = problem(45_000.0, ImpedanceSchedule::Held, 5, 0.045);
+    let mut shares = Vec::new();
+    for on in [false, true] {
+        file.settings.solver.stage_curvature = on;
+        let st = replay(&model, &file, "model variance", SolveMode::Converge);
+        let (ok, failed) = share_ok(&st);
+        println!(
+            "k45 held H 5 model variance, stage curvature {on}: {ok} of {} converged",
+            st.len()
+        );
+        assert_eq!(failed, 0);
+        shares.push(ok as f64 / st.len() as f64);
+    }
+    assert!(shares[0] < 0.9, "Gauss-Newton alone: {shares:?}");
+    assert!(shares[1] >= 0.97, "with the stage curvature: {shares:?}");
+}
+
 /// Where the iteration limit is hit (all features, two modes, 126 N/mm) the plan is still the best iterate
 /// and never a failure; RTI too.
 #[test]
