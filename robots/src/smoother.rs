@@ -27,6 +27,11 @@ pub struct Step {
     pub extrapolated: bool,
 }
 
+/// Bandwidth of the correction back onto the driver's trajectory, rad/s: the error between the last command and
+/// the driver's pose decays critically damped at this rate (time constant 25 ms). The driver's own motion passes
+/// through unchanged (feed-forward); only an error (a limited cycle, a restart, a gap) is corrected this way.
+pub const TRACKING_BANDWIDTH_RAD_S: f64 = 40.0;
+
 /// Share of the joint acceleration and jerk budget given to the translational part of the command; the
 /// rotational part has the rest (see [`Smoother::set_joint_gains`]).
 pub const TRANSLATIONAL_SHARE: f64 = 0.75;
@@ -55,6 +60,8 @@ pub struct Smoother {
     twist: [f64; 6],
     accel: [f64; 6],
     jerk: [f64; 6],
+    /// The driver's feed-forward twist of the previous cycle (none after a reset or a cycle without a command).
+    feed_forward: Option<[f64; 6]>,
     max_jerk: f64,
     max_accel: f64,
     max_speed: f64,
@@ -86,6 +93,14 @@ fn rotation_vector(m: &Matrix3<f64>) -> Vector3<f64> {
         return if cos > 0.0 { v } else { Vector3::zeros() };
     }
     v * (sin.atan2(cos) / sin)
+}
+
+/// Whether `m`'s rotation block is a rotation (orthonormal within 1e-6, right-handed): the tracking law builds the
+/// command from the last one and only reads the target's rotation through a difference, so a skewed target
+/// would otherwise pass unnoticed.
+fn rigid(m: &[f64; 16]) -> bool {
+    let r = rotation(m);
+    (r.transpose() * r - Matrix3::identity()).abs().max() < 1e-6 && r.determinant() > 0.0
 }
 
 fn norm3(v: &[f64]) -> f64 {
@@ -130,6 +145,7 @@ impl Smoother {
             twist: [0.0; 6],
             accel: [0.0; 6],
             jerk: [0.0; 6],
+            feed_forward: None,
             max_jerk: 0.0,
             max_accel: 0.0,
             max_speed: 0.0,
@@ -151,6 +167,7 @@ impl Smoother {
         self.twist = [0.0; 6];
         self.accel = [0.0; 6];
         self.jerk = [0.0; 6];
+        self.feed_forward = None;
     }
 
     /// Lowers the Cartesian acceleration and jerk limits for this cycle so the joint accelerations and jerks they
@@ -235,36 +252,76 @@ impl Smoother {
 
     /// The pose to ask the limiter for, given the driver's pose `target` and twist `feed_forward`.
     ///
-    /// While the driver's pose continues the last command (the normal case: it integrates its own velocity) this
-    /// is the driver's pose itself. After a gap (the driver restarted from the measured pose, or its commands were
-    /// missing for a while) the velocity asked for is the feed-forward plus a correction towards the pose whose
-    /// speed is capped at `sqrt(a d)` for the remaining distance `d` (half the acceleration limit's braking
-    /// curve), so the gap closes without the overshoot and ringing a raw step into `limitRate` makes.
+    /// While the last command is on the driver's trajectory (the normal case: the driver integrates its own
+    /// velocity) this is the driver's pose itself: the acceleration asked for is the feed-forward's change over
+    /// the cycle. Off it (a cycle the limiter changed, a restart from the measured pose, commands missing for a
+    /// while) a critically damped correction is added, `-w^2 e - 2 w de` on the position error `e` against the
+    /// driver's pose carried back one cycle along its twist and the velocity error `de` against the previous
+    /// feed-forward (`w` = [`TRACKING_BANDWIDTH_RAD_S`]), its speed capped at `sqrt(a |e|)` (half the
+    /// acceleration limit's braking curve, but not below `a / 4w`) so a large gap closes without overshoot. Linear near the trajectory,
+    /// it asks for accelerations a few percent of the error's: the bang-bang limit cycle of closing every
+    /// micrometre in one cycle (the limiter then alternating at its jerk limit, +-0.6 m/s^2 every 10 ms while the
+    /// driver moved at a steady 17 mm/s) cannot start.
     fn tracking_target(&self, target: &[f64; 16], feed_forward: &[f64; 6]) -> [f64; 16] {
         let e = &self.effective;
+        let w = TRACKING_BANDWIDTH_RAD_S;
+        let v_last = Vector3::new(self.twist[0], self.twist[1], self.twist[2]);
+        let w_last = Vector3::new(self.twist[3], self.twist[4], self.twist[5]);
         let v_ff = Vector3::new(feed_forward[0], feed_forward[1], feed_forward[2]);
         let w_ff = Vector3::new(feed_forward[3], feed_forward[4], feed_forward[5]);
+        // The previous feed-forward, or (none: after a reset or a braked cycle) the last command's own twist.
+        let (v_ff0, w_ff0) = match &self.feed_forward {
+            Some(f) => (Vector3::new(f[0], f[1], f[2]), Vector3::new(f[3], f[4], f[5])),
+            None => (v_last, w_last),
+        };
         let p_last = translation(&self.pose);
         let r_last = rotation(&self.pose);
-        // The gap beyond what the feed-forward covers this cycle.
-        let gap = translation(target) - (p_last + v_ff * CYCLE_S);
-        let r_pred = Rotation3::new(w_ff * CYCLE_S).into_inner() * r_last;
-        let e_rot = rotation_vector(&(rotation(target) * r_pred.transpose()));
-        if gap.norm() < 1e-7 && e_rot.norm() < 1e-7 {
-            return *target;
-        }
-        let correct = |gap: Vector3<f64>, a: f64| -> Vector3<f64> {
-            let d = gap.norm();
-            if d == 0.0 {
-                return gap;
-            }
-            let speed = (d / CYCLE_S).min((a * d).sqrt());
-            gap * (speed / d)
-        };
-        let v = v_ff + correct(gap, e.acceleration);
-        let w = w_ff + correct(e_rot, e.angular_acceleration);
-        let r = Rotation3::new(w * CYCLE_S).into_inner() * r_last;
+        // The errors of the last command against the driver's trajectory one cycle back.
+        let e_pos = p_last - (translation(target) - v_ff * CYCLE_S);
+        let r_ref = Rotation3::new(-w_ff * CYCLE_S).into_inner() * rotation(target);
+        let e_rot = rotation_vector(&(r_last * r_ref.transpose()));
+        // The next twist: feed-forward acceleration plus the correction, the correction's speed capped.
+        let next =
+            |last: Vector3<f64>, ff0: Vector3<f64>, ff: Vector3<f64>, err: Vector3<f64>, a_max: f64| {
+                let de = last - ff0;
+                let v = last + (ff - ff0) + (-w * w * err - 2.0 * w * de) * CYCLE_S;
+                let correction = v - ff;
+                // The braking curve, and never below the speed at which the correction's own deceleration (2 w u)
+                // is half the limit: near the trajectory it is linear and the cap never binds.
+                let cap = (a_max * err.norm()).sqrt().max(a_max / (4.0 * w));
+                let n = correction.norm();
+                if n > cap && n > 0.0 {
+                    ff + correction * (cap / n)
+                } else {
+                    v
+                }
+            };
+        let v = next(v_last, v_ff0, v_ff, e_pos, e.acceleration);
+        let wv = next(w_last, w_ff0, w_ff, e_rot, e.angular_acceleration);
+        let r = Rotation3::new(wv * CYCLE_S).into_inner() * r_last;
         compose(&r, &(p_last + v * CYCLE_S))
+    }
+
+    /// One robot cycle this client never answered (a state it did not see): the robot extrapolated its reference
+    /// at constant acceleration ("keep acceleration constant and integrate", libfranka's packet-loss rule:
+    /// `v += a dt`, then `p += v dt`, the rotation by the advanced angular velocity), so the smoother does the
+    /// same, and its next command continues the robot's own reference instead of the smoother's plan for cycles
+    /// that never went out.
+    pub fn coast(&mut self) {
+        let twist: [f64; 6] = std::array::from_fn(|i| self.twist[i] + self.accel[i] * CYCLE_S);
+        let v = Vector3::new(twist[0], twist[1], twist[2]);
+        let w = Vector3::new(twist[3], twist[4], twist[5]);
+        let r = Rotation3::new(w * CYCLE_S).into_inner() * rotation(&self.pose);
+        self.pose = compose(&r, &(translation(&self.pose) + v * CYCLE_S));
+        self.twist = twist;
+        self.jerk = [0.0; 6];
+        self.max_speed = self.max_speed.max(norm3(&twist));
+        // The driver's trajectory is taken to go on the same way: its twist advances by the same acceleration.
+        if let Some(f) = self.feed_forward.as_mut() {
+            for (f, a) in f.iter_mut().zip(&self.accel) {
+                *f += a * CYCLE_S;
+            }
+        }
     }
 
     /// One cycle: `target` is the driver's pose for it (column-major `O_T_EE`) and its feed-forward twist (linear
@@ -273,12 +330,16 @@ impl Smoother {
     pub fn step(&mut self, target: Option<(&[f64; 16], &[f64; 6])>) -> Step {
         let l = &self.limits;
         let e = self.effective;
-        let valid = target.filter(|(t, v)| t.iter().chain(v.iter()).all(|x| x.is_finite()));
+        let valid = target.filter(|(t, v)| t.iter().chain(v.iter()).all(|x| x.is_finite()) && rigid(t));
         let extrapolated = valid.is_none();
         let requested = match valid {
             Some((t, v)) => self.tracking_target(t, v),
             None => self.braking_target(),
         };
+        // A braked cycle keeps the last feed-forward: the velocity error the braking made is corrected from it.
+        if let Some((_, v)) = valid {
+            self.feed_forward = Some(*v);
+        }
         let limited_pose = franka::limit_rate_cartesian_pose(
             l.max_velocity_m_s,
             e.acceleration,
@@ -352,18 +413,103 @@ mod tests {
     fn a_smooth_command_passes_unchanged() {
         let mut s = Smoother::new(&Smoothing::default());
         s.reset(&down(0.3));
-        // 5 mm/s^2 ramp: far inside every limit.
+        // 5 mm/s^2 ramp, far inside every limit, integrated as the driver integrates its command (its velocity,
+        // then the position by the new velocity).
         let mut limited = 0;
+        let (mut x, mut v) = (0.3, 0.0);
         for k in 1..=1000 {
-            let t = k as f64 * CYCLE_S;
-            let step = s.step(Some((
-                &down(0.3 + 0.5 * 0.005 * t * t),
-                &[0.005 * t, 0.0, 0.0, 0.0, 0.0, 0.0],
-            )));
+            v += 0.005 * CYCLE_S;
+            x += v * CYCLE_S;
+            let step = s.step(Some((&down(x), &[v, 0.0, 0.0, 0.0, 0.0, 0.0])));
             limited += usize::from(step.limited);
-            assert!((step.pose[12] - (0.3 + 0.5 * 0.005 * t * t)).abs() < 1e-9);
+            let err = (step.pose[12] - x).abs();
+            assert!(err < 1e-9, "cycle {k}: {err}");
         }
         assert_eq!(limited, 0);
+    }
+
+    /// The driver's pose under a steady 10 N push on its safe admittance (10 kg, 600 N s/m: 16.7 mm/s, reached
+    /// with a 17 ms time constant), at `k` cycles, and its velocity.
+    fn pushed(k: usize) -> (f64, f64) {
+        let (mut x, mut v) = (0.3, 0.0);
+        for _ in 0..k {
+            v += (10.0 - 600.0 * v) / 10.0 * CYCLE_S;
+            x += v * CYCLE_S;
+        }
+        (x, v)
+    }
+
+    #[test]
+    fn a_steady_push_is_followed_without_ringing() {
+        // The limits at the ready pose with the joint-aware lowering (0.615 m/s^2, 307 m/s^3): the push's first
+        // 1 m/s^2 is limited, and the smoother must then settle onto the driver's trajectory. It used to close
+        // every micrometre of the lag in one cycle and rang for as long as the push lasted: +-0.6 m/s^2 every 10
+        // ms at the jerk limit, the flange's joints at 3 rad/s^2.
+        let limits = Smoothing {
+            max_acceleration_m_s2: 0.615,
+            max_jerk_m_s3: 307.0,
+            ..Smoothing::default()
+        };
+        let mut s = Smoother::new(&limits);
+        s.reset(&down(0.3));
+        let mut limited = 0;
+        let (mut worst_jerk, mut worst_acceleration, mut worst_error) = (0.0f64, 0.0f64, 0.0f64);
+        for k in 1..=2000 {
+            let (x, v) = pushed(k);
+            let step = s.step(Some((&down(x), &[v, 0.0, 0.0, 0.0, 0.0, 0.0])));
+            limited += usize::from(step.limited);
+            if k > 300 {
+                worst_jerk = worst_jerk.max(s.jerk()[0].abs());
+                worst_acceleration = worst_acceleration.max(s.acceleration()[0].abs());
+                worst_error = worst_error.max((step.pose[12] - x).abs());
+            }
+        }
+        assert!(limited > 0, "the push's start was limited");
+        assert!(
+            worst_jerk < 1.0 && worst_acceleration < 0.01 && worst_error < 1e-7,
+            "after 0.3 s: jerk {worst_jerk} m/s^3, acceleration {worst_acceleration} m/s^2, error {worst_error} m"
+        );
+        let [_, a, j] = s.peaks();
+        assert!(a <= 0.615 * 1.001 && j <= 307.0 * 1.001, "{a} {j}");
+    }
+
+    #[test]
+    fn a_cycle_never_answered_is_coasted_as_the_robot_extrapolates_it() {
+        let mut s = Smoother::new(&Smoothing::default());
+        s.reset(&down(0.3));
+        // 0.5 m/s^2 along x, reached within the limits.
+        let (mut x, mut v) = (0.3, 0.0);
+        for k in 0..200 {
+            let a = 0.5 * (k as f64 / 50.0).min(1.0);
+            v += a * CYCLE_S;
+            x += v * CYCLE_S;
+            s.step(Some((&down(x), &[v, 0.0, 0.0, 0.0, 0.0, 0.0])));
+        }
+        let (p0, v0, a0) = (s.pose()[12], s.twist()[0], s.acceleration()[0]);
+        assert!(
+            (p0 - x).abs() < 1e-8 && (v0 - v).abs() < 1e-6,
+            "on the driver's trajectory: {p0} {x} {v0} {v}"
+        );
+        assert!((a0 - 0.5).abs() < 1e-6, "accelerating: {a0}");
+        // Five cycles the robot extrapolated: v += a dt, then p += v dt, the acceleration frozen.
+        let (mut p, mut u) = (p0, v0);
+        for _ in 0..5 {
+            s.coast();
+            u += a0 * CYCLE_S;
+            p += u * CYCLE_S;
+        }
+        assert!((s.pose()[12] - p).abs() < 1e-12 && (s.twist()[0] - u).abs() < 1e-9);
+        assert_eq!(s.acceleration()[0], a0);
+        // The driver's pose for the next cycle is on the same trajectory: it passes without a kink.
+        for _ in 0..5 {
+            v += 0.5 * CYCLE_S;
+            x += v * CYCLE_S;
+        }
+        v += 0.5 * CYCLE_S;
+        x += v * CYCLE_S;
+        let step = s.step(Some((&down(x), &[v, 0.0, 0.0, 0.0, 0.0, 0.0])));
+        assert!((step.pose[12] - x).abs() < 1e-9, "{} vs {x}", step.pose[12]);
+        assert!(s.jerk()[0].abs() < 1.0, "jerk {}", s.jerk()[0]);
     }
 
     #[test]
