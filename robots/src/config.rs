@@ -167,6 +167,11 @@ pub struct FrankaConfig {
     pub host: String,
     /// `enforce` (a real arm) or `ignore` (franka-sim, ordinary kernels). Default `enforce`.
     pub realtime: Realtime,
+    /// `SCHED_FIFO` priority of the FCI thread, in [1, 99]: above every other thread of the process (zenoh's,
+    /// sensing's, the driver's status thread, which share one priority when the process is started under
+    /// `chrt`), so none of them delays the robot's answer. Unset: 99 with `realtime = "enforce"` (libfranka's),
+    /// the inherited scheduling with `ignore`. With `ignore` a priority that cannot be set is logged, not fatal.
+    pub fci_priority: Option<i32>,
     /// `external_wrench_estimate` (`O_F_ext_hat_K` on `ft/raw`) or `none` (an F/T sensor). Default
     /// `external_wrench_estimate`.
     pub wrench_source: WrenchSource,
@@ -175,8 +180,9 @@ pub struct FrankaConfig {
     /// safe test (README, *Running on a Franka*).
     pub external_wrench_sign: f64,
     /// Longest wait, per robot state, for the driver's command answering it, us; after it the cycle is answered
-    /// with the last command extrapolated at a braking velocity and counted late. In [50, 900]; default 500 (the
-    /// FCI drops a command that is not back within the 1 ms cycle).
+    /// with the last command extrapolated at a braking velocity and counted late. Only while a driver answers: with
+    /// no command in the last 20 ms ([`crate::franka::DRIVER_SILENT_NS`]) the cycle brakes at once. In [50, 900];
+    /// default 500 (the FCI drops a command that is not back within the 1 ms cycle).
     pub command_wait_us: f64,
     /// franka-rs's rate limiter at Franka's limits behind comanip's own smoothing. Default true.
     pub franka_rate_limiting: bool,
@@ -204,6 +210,7 @@ impl Default for FrankaConfig {
         Self {
             host: "172.16.0.2".into(),
             realtime: Realtime::Enforce,
+            fci_priority: None,
             wrench_source: WrenchSource::ExternalWrenchEstimate,
             external_wrench_sign: -1.0,
             command_wait_us: 500.0,
@@ -242,6 +249,15 @@ impl FrankaConfig {
                 key: "franka.host".into(),
                 value: format!("{:?}", self.host),
                 range: "a host name or address, optionally with :port".into(),
+            });
+        }
+        if let Some(p) = self.fci_priority
+            && !(1..=99).contains(&p)
+        {
+            return Err(ConfigError::Invalid {
+                key: "franka.fci_priority".into(),
+                value: p.to_string(),
+                range: "in [1, 99]".into(),
             });
         }
         let s = self.external_wrench_sign;

@@ -36,6 +36,11 @@ use crate::trace::{Trace, TraceRow};
 /// Cycles the flight recorder keeps (`franka.trace_path`): 60 s at 1 kHz.
 pub const TRACE_CYCLES: usize = 60_000;
 
+/// A driver whose newest command is this much older than the robot state is not answering (killed, not started,
+/// stopped on a fault): the cycle stops waiting `command_wait_us` for it and brakes at once. The driver's own
+/// `timing.state_timeout_s` default.
+pub const DRIVER_SILENT_NS: u64 = 20_000_000;
+
 /// Frame of `robot/state` and `robot/command` (Franka's base frame O).
 pub const BASE_FRAME: &str = "base";
 /// Frame of the `ft/raw` this backend publishes: Franka's end-effector frame EE.
@@ -104,6 +109,9 @@ pub struct FrankaReport {
     pub min_success_rate: f64,
     /// Cycles on which the smoothing changed the driver's command.
     pub smoothed_cycles: u64,
+    /// Answers the robot reported dropped (late for their cycle), after which the smoother went back and
+    /// coasted that cycle as the robot extrapolated it.
+    pub reanchored_cycles: u64,
     /// Motions ended by the robot (reflexes, communication constraints), with Franka's error names.
     pub errors: Vec<String>,
     /// Recoveries run on operator request.
@@ -114,6 +122,15 @@ pub struct FrankaReport {
     pub latency_p99_us: f64,
     /// Longest, us.
     pub latency_max_us: f64,
+    /// Wall time between consecutive robot states, median, us: 1000 when the robot keeps its 1 kHz cycle (a
+    /// simulator that cannot keep up stretches it; its own clock then runs slower than the wall).
+    pub state_gap_p50_us: f64,
+    /// 99th percentile, us.
+    pub state_gap_p99_us: f64,
+    /// Longest, us.
+    pub state_gap_max_us: f64,
+    /// Robot states per second of wall time during the motions, Hz.
+    pub state_rate_hz: f64,
     /// Peak commanded translational speed, m/s.
     pub peak_velocity_m_s: f64,
     /// Peak commanded translational acceleration, m/s^2.
@@ -152,9 +169,13 @@ impl CommandSlot {
         self.ready.notify_one();
     }
 
-    /// The command answering `stamp_ns`, waiting at most `timeout`.
-    fn wait_for(&self, stamp_ns: u64, timeout: Duration) -> Option<PoseCommand> {
+    /// The command answering `stamp_ns`, waiting at most `timeout`, and only while a driver is answering: when
+    /// the newest command is older than `silent_ns` before this state (or none came yet) there is nothing to
+    /// wait for, and the cycle is answered at once.
+    fn wait_for(&self, stamp_ns: u64, timeout: Duration, silent_ns: u64) -> Option<PoseCommand> {
         let guard = self.slot.lock().unwrap_or_else(PoisonError::into_inner);
+        let answering = guard.is_some_and(|c| c.stamp_ns.saturating_add(silent_ns) >= stamp_ns);
+        let timeout = if answering { timeout } else { Duration::ZERO };
         let (guard, _) = self
             .ready
             .wait_timeout_while(guard, timeout, |c| !c.is_some_and(|c| c.stamp_ns >= stamp_ns))
@@ -179,12 +200,19 @@ struct Cycle<'a> {
     state_msg: RobotState,
     ft_msg: WrenchStamped,
     smoother: Smoother,
+    /// The smoother before this cycle's answer, for a cycle the robot reports it dropped.
+    previous: Smoother,
     latency: Box<Histogram<2000>>,
+    gaps: Box<Histogram<20000>>,
+    /// Wall time spent in motions, s (for the state rate).
+    motion_wall_s: f64,
     trace: Option<Trace>,
     wait: Duration,
     motion_cycles: u64,
     last_lost_in_window: u64,
     run_start: Option<u64>,
+    /// When the previous state came in (wall clock).
+    last_arrival: Option<Instant>,
     finishing: bool,
     report: FrankaReport,
 }
@@ -194,10 +222,19 @@ impl Cycle<'_> {
     fn step(&mut self, state: &franka::RobotState, period: franka::Duration) -> CartesianPose {
         let start = Instant::now();
         let stamp_ns = state.time.as_millis().saturating_mul(1_000_000);
-        // Robot cycles this state's command covers beyond one: the robot judges the pose's derivatives over
-        // `period`, so the smoother advances through the cycles this client missed too (at most 20: the FCI
-        // aborts the motion after 20 lost in a row anyway).
+        // Robot cycles this client never saw: the robot extrapolated its reference through them at constant
+        // acceleration, so the smoother coasts through them the same way before this cycle's step (at most 20:
+        // the FCI aborts the motion after 20 lost in a row anyway).
         let mut skipped = 0;
+        let gap = self
+            .last_arrival
+            .replace(start)
+            .filter(|_| self.motion_cycles > 0);
+        if let Some(g) = gap {
+            let ns = start.duration_since(g).as_nanos() as u64;
+            self.gaps.record(ns);
+            self.motion_wall_s += ns as f64 * 1e-9;
+        }
         if self.motion_cycles == 0 {
             // The motion's own reference: FCI v10 takes the measured pose, v5 the last commanded one.
             let seed = match self.version {
@@ -221,8 +258,18 @@ impl Cycle<'_> {
             self.report.min_success_rate = self.report.min_success_rate.min(rate);
             let window = self.motion_cycles.min(100) as f64;
             let lost = ((1.0 - rate) * window).round().max(0.0) as u64;
-            self.report.lost_cycles += lost.saturating_sub(self.last_lost_in_window);
+            let newly_lost = lost.saturating_sub(self.last_lost_in_window);
+            self.report.lost_cycles += newly_lost;
             self.last_lost_in_window = lost;
+            // More lost than the states this client never saw: the robot also dropped the answer to the previous
+            // one (it came too late for it) and extrapolated that cycle instead, from the command before. The
+            // smoother goes back to where it stood before that answer and coasts the cycle as the robot did, so
+            // this cycle's command continues the robot's reference, not the one it dropped.
+            if newly_lost > skipped && self.motion_cycles > 2 {
+                self.smoother.clone_from(&self.previous);
+                skipped += 1;
+                self.report.reanchored_cycles += 1;
+            }
         }
 
         // The contract: ft/raw first, robot/state last (the driver ticks on the state).
@@ -270,14 +317,18 @@ impl Cycle<'_> {
         }
         let mut asked = None;
         let mut late = false;
+        let mut wait_ns = 0u64;
         let step = if self.finishing {
             // Bring the arm to rest along its motion, then finish.
             for _ in 0..skipped {
-                self.smoother.step(None);
+                self.smoother.coast();
             }
+            self.previous.clone_from(&self.smoother);
             self.smoother.step(None)
         } else {
-            let command = self.commands.wait_for(stamp_ns, self.wait);
+            let waited = Instant::now();
+            let command = self.commands.wait_for(stamp_ns, self.wait, DRIVER_SILENT_NS);
+            wait_ns = waited.elapsed().as_nanos() as u64;
             if command.is_none() {
                 self.report.late_commands += 1;
                 late = true;
@@ -285,8 +336,9 @@ impl Cycle<'_> {
             asked = command.as_ref().map(|c| [c.pose[12], c.pose[13], c.pose[14]]);
             let target = command.as_ref().map(|c| (&c.pose, &c.twist));
             for _ in 0..skipped {
-                self.smoother.step(target);
+                self.smoother.coast();
             }
+            self.previous.clone_from(&self.smoother);
             self.smoother.step(target)
         };
         self.report.smoothed_cycles += u64::from(step.limited);
@@ -315,6 +367,8 @@ impl Cycle<'_> {
                 period_ms: period.as_millis(),
                 late,
                 latency_us: latency_ns as f32 * 1e-3,
+                wait_us: wait_ns as f32 * 1e-3,
+                gap_us: gap.map_or(0.0, |g| start.duration_since(g).as_nanos() as f32 * 1e-3),
                 asked: asked.unwrap_or([step.pose[12], step.pose[13], step.pose[14]]),
                 commanded: [step.pose[12], step.pose[13], step.pose[14]],
                 velocity: [twist[0], twist[1], twist[2]],
@@ -349,11 +403,31 @@ pub fn run(
         host: config.host.clone(),
         reason: e.to_string(),
     })?;
+    // franka-rs raised this thread to 99 under `enforce`; a configured priority replaces that.
+    if let Some(priority) = config.fci_priority
+        && let Err(e) = franka::realtime::set_current_thread_scheduler_priority(priority)
+    {
+        match config.realtime {
+            Realtime::Enforce => {
+                return Err(FrankaBackendError::Franka(format!(
+                    "cannot run the FCI thread at SCHED_FIFO {priority}: {e}"
+                )));
+            }
+            Realtime::Ignore => {
+                eprintln!("robot: the FCI thread stays at its priority: SCHED_FIFO {priority}: {e}")
+            }
+        }
+    }
     eprintln!(
-        "robot: connected to the Franka at {} (FCI server version {}, realtime {:?})",
+        "robot: connected to the Franka at {} (FCI server version {}, realtime {:?}, FCI thread {})",
         config.host,
         robot.server_version(),
-        config.realtime
+        config.realtime,
+        match (config.fci_priority, config.realtime) {
+            (Some(p), _) => format!("SCHED_FIFO {p}"),
+            (None, Realtime::Enforce) => "SCHED_FIFO 99".into(),
+            (None, Realtime::Ignore) => "inherited priority".into(),
+        }
     );
     let c = &config.collision;
     robot
@@ -418,12 +492,16 @@ pub fn run(
             wrench: Wrench::default(),
         },
         smoother: Smoother::new(&config.smoothing),
+        previous: Smoother::new(&config.smoothing),
         latency: Box::default(),
+        gaps: Box::default(),
+        motion_wall_s: 0.0,
         trace: config.trace_path.as_ref().map(|_| Trace::new(TRACE_CYCLES)),
         wait: Duration::from_secs_f64(config.command_wait_us * 1e-6),
         motion_cycles: 0,
         last_lost_in_window: 0,
         run_start: None,
+        last_arrival: None,
         finishing: false,
         report: FrankaReport {
             server_version: robot.server_version(),
@@ -434,11 +512,16 @@ pub fn run(
             lost_cycles: 0,
             min_success_rate: 1.0,
             smoothed_cycles: 0,
+            reanchored_cycles: 0,
             errors: Vec::new(),
             recoveries: 0,
             latency_p50_us: 0.0,
             latency_p99_us: 0.0,
             latency_max_us: 0.0,
+            state_gap_p50_us: 0.0,
+            state_gap_p99_us: 0.0,
+            state_gap_max_us: 0.0,
+            state_rate_hz: 0.0,
             peak_velocity_m_s: 0.0,
             peak_acceleration_m_s2: 0.0,
             peak_jerk_m_s3: 0.0,
@@ -495,6 +578,12 @@ pub fn run(
     report.latency_p50_us = cycle.latency.quantile_us(0.5);
     report.latency_p99_us = cycle.latency.quantile_us(0.99);
     report.latency_max_us = cycle.latency.max_us();
+    report.state_gap_p50_us = cycle.gaps.quantile_us(0.5);
+    report.state_gap_p99_us = cycle.gaps.quantile_us(0.99);
+    report.state_gap_max_us = cycle.gaps.max_us();
+    if cycle.motion_wall_s > 0.0 {
+        report.state_rate_hz = cycle.gaps.count() as f64 / cycle.motion_wall_s;
+    }
     report.peak_velocity_m_s = v;
     report.peak_acceleration_m_s2 = a;
     report.peak_jerk_m_s3 = j;
@@ -534,10 +623,14 @@ pub struct Probe {
     pub robot_mode: String,
     /// Largest joint speed over the states read, rad/s.
     pub max_joint_speed_rad_s: f64,
+    /// Each joint's largest speed over the states read, rad/s.
+    pub joint_speeds_rad_s: [f64; 7],
     /// Errors of the last motion, Franka's names.
     pub last_motion_errors: Vec<String>,
     /// End-effector position, m.
     pub position: [f64; 3],
+    /// End-effector x axis in the base frame (the flange's turn about joint 7 shows here, not in the position).
+    pub x_axis: [f64; 3],
 }
 
 /// Connects (realtime ignored: no motion is started), reads `states` states and disconnects.
@@ -547,14 +640,18 @@ pub fn probe(host: &str, states: usize) -> Result<Probe, FrankaBackendError> {
         reason: e.to_string(),
     })?;
     let mut last = robot.read_once().map_err(franka_error)?;
-    let mut max_speed = 0.0f64;
+    let mut speeds = [0.0f64; 7];
     for _ in 0..states.max(1) {
         last = robot.read_once().map_err(franka_error)?;
-        max_speed = last.dq.iter().fold(max_speed, |m, v| m.max(v.abs()));
+        for (s, v) in speeds.iter_mut().zip(&last.dq) {
+            *s = s.max(v.abs());
+        }
     }
+    let max_speed = speeds.iter().fold(0.0f64, |m, v| m.max(*v));
     Ok(Probe {
         robot_mode: format!("{:?}", last.robot_mode),
         max_joint_speed_rad_s: max_speed,
+        joint_speeds_rad_s: speeds,
         last_motion_errors: last
             .last_motion_errors
             .names()
@@ -562,5 +659,6 @@ pub fn probe(host: &str, states: usize) -> Result<Probe, FrankaBackendError> {
             .map(|s| (*s).to_owned())
             .collect(),
         position: [last.O_T_EE[12], last.O_T_EE[13], last.O_T_EE[14]],
+        x_axis: [last.O_T_EE[0], last.O_T_EE[1], last.O_T_EE[2]],
     })
 }

@@ -15,8 +15,8 @@
 //! - **consumes `robot/command`** ([`streams::ROBOT_COMMAND`]) from the driver only: a pose (and feed-forward
 //!   twist) in `base` stamped with the instant of the state it answers. `Follow` tracks it; `Hold` keeps the pose
 //!   where the hold began. The backend answers each cycle with the command stamped with that cycle's state,
-//!   waiting a bounded time for it (`franka.command_wait_us`); a late or missing command is answered by braking
-//!   along the last motion, never by a step, and counted;
+//!   waiting a bounded time for it (`franka.command_wait_us`) while the driver answers at all; a late or missing
+//!   command is answered by braking along the last motion, never by a step, and counted;
 //! - **smooths** what it sends so the robot's own velocity, acceleration and jerk limits hold whatever arrives
 //!   ([`smoother`]), and refuses non-finite commands (the bus already drops invalid messages);
 //! - **maps the robot's errors to the driver's stopped mode**: on a reflex, a protective stop or a broken
@@ -96,7 +96,9 @@ pub fn summary(report: &Report) -> String {
         ),
         Report::Franka(r) => format!(
             "robot (franka, FCI {}): {} cycles in {} motion(s); state-to-command p50 {:.0} us, p99 {:.0} us, max {:.0} us\n\
-             robot: {} late commands, {} missed cycles; the robot reported {} lost cycles (lowest success rate {:.3})\n\
+             robot: states every p50 {:.0} us, p99 {:.0} us, max {:.0} us of wall time ({:.0} Hz)\n\
+             robot: {} late commands, {} missed cycles; the robot reported {} lost cycles (lowest success rate {:.3}, \
+             {} dropped answers coasted)\n\
              robot: {} smoothed cycles; peak commanded speed {:.3} m/s, acceleration {:.2} m/s^2, jerk {:.0} m/s^3\n\
              robot: implied joint acceleration peak {:.2} rad/s^2, jerk {:.0} rad/s^3 ({})\n\
              robot: errors {:?}, {} recoveries, {}",
@@ -106,10 +108,15 @@ pub fn summary(report: &Report) -> String {
             r.latency_p50_us,
             r.latency_p99_us,
             r.latency_max_us,
+            r.state_gap_p50_us,
+            r.state_gap_p99_us,
+            r.state_gap_max_us,
+            r.state_rate_hz,
             r.late_commands,
             r.missed_cycles,
             r.lost_cycles,
             r.min_success_rate,
+            r.reanchored_cycles,
             r.smoothed_cycles,
             r.peak_velocity_m_s,
             r.peak_acceleration_m_s2,

@@ -46,6 +46,11 @@ impl<const N: usize> Histogram<N> {
         self.max_ns as f64 * 1e-3
     }
 
+    /// Durations recorded.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
     /// The longest duration, us.
     pub fn max_us(&self) -> f64 {
         self.max_ns as f64 * 1e-3

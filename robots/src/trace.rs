@@ -24,6 +24,11 @@ pub struct TraceRow {
     pub late: bool,
     /// State in to command out, us.
     pub latency_us: f32,
+    /// Of that, the wait for the driver's command, us.
+    pub wait_us: f32,
+    /// Wall time since the previous state came in, us (0 on a motion's first): how regularly the robot's states
+    /// arrive, against the 1 ms of robot time between them.
+    pub gap_us: f32,
     /// Position the driver asked for (the last commanded one when late), m.
     pub asked: [f64; 3],
     /// Position commanded after smoothing, m.
@@ -99,18 +104,20 @@ impl Trace {
         let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
         writeln!(
             out,
-            "motion,time_ms,period_ms,late,latency_us,asked_x,asked_y,asked_z,x,y,z,vx,vy,vz,ax,ay,az,jx,jy,jz,\
+            "motion,time_ms,period_ms,late,latency_us,wait_us,gap_us,asked_x,asked_y,asked_z,x,y,z,vx,vy,vz,ax,ay,az,jx,jy,jz,\
              w,dw,ddw,a_limit,j_limit,qdd_max,qdd_joint,qddd_max,qddd_joint,dq_max,success_rate"
         )?;
         for r in self.rows() {
             write!(
                 out,
-                "{},{},{},{},{:.1}",
+                "{},{},{},{},{:.1},{:.1},{:.1}",
                 r.motion,
                 r.time_ms,
                 r.period_ms,
                 u8::from(r.late),
-                r.latency_us
+                r.latency_us,
+                r.wait_us,
+                r.gap_us
             )?;
             for v in r
                 .asked
