@@ -17,9 +17,11 @@
 # and on a machine with other interfaces firewall the port (or run it in a network namespace).
 #
 # Environment: FRANKA_SIM_HOME (default target/franka-sim: the virtualenv, the MJCF, pid and log files),
-# FRANKA_SIM_VERSION (default 1.1.7), PYTHON (default python3), FRANKA_SIM_PRIORITY (a SCHED_FIFO priority for the
-# server, e.g. 70; needs root or CAP_SYS_NICE). On a busy machine give it one: franka-sim counts a command that its
-# receive thread reads after the next state went out as a lost cycle, however early the client sent it.
+# FRANKA_SIM_VERSION (default 1.1.7), PYTHON (default python3), FRANKA_SIM_NICE (a nice value for the server, e.g.
+# -10; below 0 needs root or CAP_SYS_NICE), FRANKA_SIM_PRIORITY (a SCHED_FIFO priority for it). On a busy machine give
+# it a nice value rather than SCHED_FIFO: its Python threads use about one core with a 1 kHz client, and under
+# SCHED_FIFO that exhausts the kernel's real-time budget on that core (sched_rt_runtime_us, 95 %), which then
+# stops every real-time thread there, the client's FCI thread included, for tens of milliseconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 HOME_DIR="${FRANKA_SIM_HOME:-${CARGO_TARGET_DIR:-$PWD/target}/franka-sim}"
@@ -114,6 +116,10 @@ start() {
         chrt -f "$FRANKA_SIM_PRIORITY" true 2>/dev/null \
             || die "FRANKA_SIM_PRIORITY=$FRANKA_SIM_PRIORITY: cannot use SCHED_FIFO here (root or CAP_SYS_NICE needed)"
         prio=(chrt -f "$FRANKA_SIM_PRIORITY")
+    fi
+    if [ -n "${FRANKA_SIM_NICE:-}" ]; then
+        nice -n "$FRANKA_SIM_NICE" true 2>/dev/null || die "FRANKA_SIM_NICE=$FRANKA_SIM_NICE: not allowed here"
+        prio=(nice -n "$FRANKA_SIM_NICE" "${prio[@]}")
     fi
     FR3_MJCF="$MJCF" PYTHONUNBUFFERED=1 setsid "${prio[@]}" "$VENV/bin/run-franka-sim-server" --port "$port" --no-gripper \
         --enforce-motion-limits --enforce-comm-constraints >>"$log" 2>&1 </dev/null &
