@@ -2069,7 +2069,8 @@ impl Planner {
     }
 
     /// Line search on the exact merit (objective + L1 penalties) of the simulated trajectory along the QP
-    /// step: halving from twice the length the previous iteration of this call accepted (at most 1); an
+    /// step: halving from twice the length the previous iteration of this call accepted (at most 1; with
+    /// rows, a rejected full step is tried at 0.9 before 0.5); an
     /// accepted length far from the minimiser of the quadratic through the merit, its predicted slope `lin`
     /// and the accepted value is tried against that minimiser once. Where the Gauss-Newton model misses
     /// curvature, the QP's steps are too long by a similar factor iteration after iteration; halving from 1
@@ -2131,7 +2132,17 @@ impl Planner {
                 self.last_merit = merit;
                 return true;
             }
-            alpha *= 0.5;
+            // With rows, a rejected full step is tried at 0.9 first: a row the QP sets at its limit at the
+            // step's end is crossed just short of it (the row's curvature), where the merit's L1 kink sits.
+            // Halving to 0.5 there cut the step in half on every iteration, and the KKT residual with it
+            // (the all-features rows converged at a rate of 1/2).
+            alpha = if alpha == 1.0 && self.qp.m > 0 {
+                0.9
+            } else if alpha == 0.9 {
+                0.5
+            } else {
+                alpha * 0.5
+            };
         }
         // No decrease along the QP direction: keep the (simulated) point.
         self.last_alpha = 0.0;

@@ -138,6 +138,22 @@ fn stage_curvature_converges_the_model_variance_row() {
     assert!(shares[1] >= 0.97, "with the stage curvature: {shares:?}");
 }
 
+/// With soft rows at their limits (all features, two modes, 45 N/mm) the full step crosses a row just short of
+/// its end, where the merit's L1 kink sits; the line search tries 0.9 of a rejected full step before halving
+/// (70.5 % converged before, halving the step on every iteration).
+#[test]
+fn all_features_row_converges_at_the_rows_limits() {
+    let (model, file) = problem(45_000.0, ImpedanceSchedule::Held, 5, 0.045);
+    let st = replay(&model, &file, "all", SolveMode::Converge);
+    let (ok, failed) = share_ok(&st);
+    println!(
+        "k45 held H 5 all: {ok} of {} converged or softened, {failed} failed",
+        st.len()
+    );
+    assert_eq!(failed, 0);
+    assert!(ok * 100 >= 95 * st.len(), "{ok} of {}", st.len());
+}
+
 /// Where the iteration limit is hit (all features, two modes, 126 N/mm) the plan is still the best iterate
 /// and never a failure; RTI too.
 #[test]
