@@ -1,9 +1,9 @@
-//! The ROS 2 messages comanip uses, field for field as in `builtin_interfaces`, `std_msgs`, `geometry_msgs`
-//! and `rosgraph_msgs`, so their CDR bytes are identical to a ROS 2 node's.
+//! The ROS 2 messages comanip uses, field for field as in `builtin_interfaces`, `std_msgs`, `geometry_msgs`,
+//! `rosgraph_msgs` and `tf2_msgs`, so their CDR bytes are identical to a ROS 2 node's.
 
 use serde::{Deserialize, Serialize};
 
-use crate::validate::{finite, string};
+use crate::validate::{finite, length, string};
 use crate::{Message, MsgDef, Validate, ValidationError};
 
 macro_rules! def {
@@ -73,6 +73,24 @@ def!(
     "geometry_msgs/msg/WrenchStamped",
     "geometry_msgs/WrenchStamped.msg",
     [HEADER, WRENCH]
+);
+def!(
+    TRANSFORM,
+    "geometry_msgs/msg/Transform",
+    "geometry_msgs/Transform.msg",
+    [VECTOR3, QUATERNION]
+);
+def!(
+    TRANSFORM_STAMPED,
+    "geometry_msgs/msg/TransformStamped",
+    "geometry_msgs/TransformStamped.msg",
+    [HEADER, TRANSFORM]
+);
+def!(
+    TF_MESSAGE,
+    "tf2_msgs/msg/TFMessage",
+    "tf2_msgs/TFMessage.msg",
+    [TRANSFORM_STAMPED]
 );
 def!(
     CLOCK,
@@ -393,4 +411,65 @@ impl Validate for Clock {
 
 impl Message for Clock {
     const DEF: &'static MsgDef = &CLOCK;
+}
+
+/// `geometry_msgs/msg/Transform`: where a child frame is in its parent frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    /// The child frame's origin in the parent frame, m.
+    pub translation: Vector3,
+    /// The child frame's orientation in the parent frame, a unit quaternion.
+    pub rotation: Quaternion,
+}
+
+impl Validate for Transform {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.translation.validate().map_err(|e| e.within("translation"))?;
+        self.rotation.validate().map_err(|e| e.within("rotation"))
+    }
+}
+
+/// `geometry_msgs/msg/TransformStamped`: the transform from `header.frame_id` (parent) to `child_frame_id`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// Time and parent frame.
+    pub header: Header,
+    /// The child frame.
+    pub child_frame_id: String,
+    /// The child frame in the parent frame.
+    pub transform: Transform,
+}
+
+impl Validate for TransformStamped {
+    fn validate(&self) -> Result<(), ValidationError> {
+        self.header.validate().map_err(|e| e.within("header"))?;
+        string("child_frame_id", &self.child_frame_id)?;
+        self.transform.validate().map_err(|e| e.within("transform"))
+    }
+}
+
+/// `tf2_msgs/msg/TFMessage`: a set of transforms, as ROS 2 publishes them on `/tf`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TfMessage {
+    /// The transforms, at most [`TfMessage::MAX_TRANSFORMS`].
+    pub transforms: Vec<TransformStamped>,
+}
+
+impl TfMessage {
+    /// The most transforms one message may carry.
+    pub const MAX_TRANSFORMS: usize = 64;
+}
+
+impl Validate for TfMessage {
+    fn validate(&self) -> Result<(), ValidationError> {
+        length("transforms", self.transforms.len(), Self::MAX_TRANSFORMS)?;
+        for (i, t) in self.transforms.iter().enumerate() {
+            t.validate().map_err(|e| e.within(&format!("transforms[{i}]")))?;
+        }
+        Ok(())
+    }
+}
+
+impl Message for TfMessage {
+    const DEF: &'static MsgDef = &TF_MESSAGE;
 }

@@ -14,7 +14,7 @@ use crate::msgs::{
     SimTruth, TareRequest,
 };
 use crate::rmw::{self, BadDomain, BadRosName};
-use crate::ros::{Clock, WrenchStamped};
+use crate::ros::{Clock, TfMessage, WrenchStamped};
 use crate::{DecodeError, Message, TypeDescriptionError, decode};
 
 /// First chunk of every comanip key expression.
@@ -368,6 +368,16 @@ pub const SIM_TRUTH: Stream<SimTruth> = Stream::new(
 /// `use_sim_time` follow the simulation.
 pub const SIM_CLOCK: Stream<Clock> =
     Stream::new("sim/clock", 1000.0, SENSOR, "simulation time (sim)").with_ros_alias("/clock");
+/// The cell's coordinate frames, 100 Hz: the flange, the F/T sensor, the tool tip and the person's hand in the
+/// robot's base frame (frame ids: the sim's `[tf]` settings); in ROS 2 mode also ROS's `/tf`, so tf2 and RViz
+/// see them.
+pub const TF: Stream<TfMessage> = Stream::new(
+    "tf",
+    100.0,
+    SENSOR,
+    "flange, F/T sensor, tool tip and hand frames in the base frame (sim)",
+)
+.with_ros_alias("/tf");
 /// Recorder health, 1 Hz and at once on a write error.
 pub const RECORDER_STATUS: Stream<RecorderStatus> = Stream::new(
     "recorder/status",
@@ -390,6 +400,7 @@ pub const ALL: &[StreamInfo] = &[
     DRIVER_STATUS.info(),
     SIM_TRUTH.info(),
     SIM_CLOCK.info(),
+    TF.info(),
     RECORDER_STATUS.info(),
 ];
 

@@ -10,7 +10,7 @@ use comanip_protocol::{DEFINITIONS, Message, TypeHash, msgs, ros, streams, type_
 /// The RIHS01 hashes of ROS 2 Jazzy's standard types, as rosidl generates them into each package's
 /// `<pkg>/msg/detail/<type>__description.c` (`<pkg>__msg__<Type>__get_type_hash`, and the `EXPECTED_HASH` of
 /// every package that uses the type): builtin_interfaces and rosgraph_msgs (ros2/rcl_interfaces), std_msgs and
-/// geometry_msgs (ros2/common_interfaces).
+/// geometry_msgs (ros2/common_interfaces), tf2_msgs (ros2/geometry2; also in every rmw_zenoh `/tf` key).
 const PUBLISHED: &[(&str, &str)] = &[
     (
         "builtin_interfaces/msg/Time",
@@ -55,6 +55,18 @@ const PUBLISHED: &[(&str, &str)] = &[
     (
         "geometry_msgs/msg/WrenchStamped",
         "8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77",
+    ),
+    (
+        "geometry_msgs/msg/Transform",
+        "beb83fbe698636351461f6f35d1abb20010c43d55374d81bd041f1ba2581fddc",
+    ),
+    (
+        "geometry_msgs/msg/TransformStamped",
+        "0a241f87d04668d94099cbb5ba11691d5ad32c2f29682e4eb5653424bd275206",
+    ),
+    (
+        "tf2_msgs/msg/TFMessage",
+        "e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
     ),
     (
         "rosgraph_msgs/msg/Clock",
@@ -151,4 +163,19 @@ fn a_comanip_description_lists_every_referenced_type_once_sorted() {
     assert_eq!((faults.type_id, faults.capacity), (161, 0));
     // Quaternion's default values do not change its hash (the published value above holds with them).
     assert!(ros::QUATERNION.text.contains("float64 w 1"));
+}
+
+#[test]
+fn the_tf_stream_is_ros_tf_with_the_published_tfmessage_hash() {
+    let key = streams::TF.info().ros_alias_key(0).unwrap().unwrap();
+    assert_eq!(
+        key,
+        "0/tf/tf2_msgs::msg::dds_::TFMessage_/RIHS01_\
+         e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
+    );
+    let tf = ros::TfMessage {
+        transforms: vec![ros::TransformStamped::default(); ros::TfMessage::MAX_TRANSFORMS + 1],
+    };
+    let err = comanip_protocol::Validate::validate(&tf).unwrap_err();
+    assert!(err.to_string().contains("transforms"), "{err}");
 }

@@ -31,10 +31,16 @@ def check(path, min_messages):
         for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
             if channel.message_encoding != "cdr" or schema is None or schema.encoding != "ros2msg":
                 problems.append(f"{channel.topic}: encoding {channel.message_encoding}, schema {schema}")
-            # Every comanip message starts with a std_msgs/Header except rosgraph_msgs/Clock: read the stamp
-            # through the decoded object, and check publish_time is that stamp.
-            stamp = decoded.clock if schema.name == "rosgraph_msgs/msg/Clock" else decoded.header.stamp
-            stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            # Every comanip message starts with a std_msgs/Header except rosgraph_msgs/Clock (a Time) and
+            # tf2_msgs/TFMessage (stamped transforms: the first one's stamp): read the stamp through the decoded
+            # object, and check publish_time is that stamp.
+            if schema.name == "rosgraph_msgs/msg/Clock":
+                stamp = decoded.clock
+            elif schema.name == "tf2_msgs/msg/TFMessage":
+                stamp = decoded.transforms[0].header.stamp if decoded.transforms else None
+            else:
+                stamp = decoded.header.stamp
+            stamp_ns = message.log_time if stamp is None else stamp.sec * 1_000_000_000 + stamp.nanosec
             if stamp_ns != message.publish_time:
                 problems.append(f"{channel.topic}: publish_time {message.publish_time} != stamp {stamp_ns}")
             counts[channel.topic] = counts.get(channel.topic, 0) + 1

@@ -56,4 +56,4 @@ pub use out::{
 pub use plot::{PlotReport, SPLIT_HZ, plot};
 pub use replay::{ReplayOptions, ReplayReport, replay};
 pub use rosbag2::{TopicCount, serialized_metadata};
-pub use stamp::header_stamp_ns;
+pub use stamp::{header_stamp_ns, stamp_ns};

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 use crate::config::Compression;
 use crate::rosbag2::{self, TopicCount};
-use crate::stamp::header_stamp_ns;
+use crate::stamp::stamp_ns;
 use crate::{Config, Error};
 
 /// Profile, message and schema encodings of the files comanip writes (MCAP's ros2 profile).
@@ -246,8 +246,8 @@ impl<W: Write + Seek> Recording<W> {
         })
     }
 
-    /// Writes the sample received at `log_time_ns` on `key`. Its publish time is the stamp in its header, or
-    /// the log time when the header cannot be read.
+    /// Writes the sample received at `log_time_ns` on `key`. Its publish time is the stamp in its header (a
+    /// `TFMessage`'s first transform's), or the log time when no stamp can be read.
     pub fn write(&mut self, key: &str, payload: &[u8], log_time_ns: u64) -> Result<Written, Error> {
         let index = match self.by_key.get(key) {
             Some(&i) => i,
@@ -259,7 +259,8 @@ impl<W: Write + Seek> Recording<W> {
                 }
             },
         };
-        let publish_time = header_stamp_ns(payload).unwrap_or(log_time_ns);
+        let type_name = &self.channels[index].count.type_name;
+        let publish_time = stamp_ns(payload, type_name).unwrap_or(log_time_ns);
         self.write_indexed(index, log_time_ns, publish_time, payload)?;
         Ok(Written::Recorded)
     }

@@ -7,7 +7,26 @@
 /// `None` for a payload too short, of an unknown encapsulation, or with an invalid time (negative seconds or
 /// nanoseconds not below 1e9): the recorder then uses the receive time as publish time.
 pub fn header_stamp_ns(payload: &[u8]) -> Option<u64> {
-    let body = payload.get(4..12)?;
+    time_at(payload, 4)
+}
+
+/// The stamp of a CDR payload of the ROS type `type_name`: [`header_stamp_ns`], except for
+/// `tf2_msgs/msg/TFMessage`, which starts with its sequence of stamped transforms: there the first transform's
+/// stamp (after the 4-byte element count), `None` for an empty message.
+pub fn stamp_ns(payload: &[u8], type_name: &str) -> Option<u64> {
+    if type_name != "tf2_msgs/msg/TFMessage" {
+        return header_stamp_ns(payload);
+    }
+    let count = payload.get(4..8)?;
+    if count == [0; 4] {
+        return None;
+    }
+    time_at(payload, 8)
+}
+
+/// The `builtin_interfaces/Time` (`sec: i32, nanosec: u32`) at byte `offset` of a CDR payload, ns.
+fn time_at(payload: &[u8], offset: usize) -> Option<u64> {
+    let body = payload.get(offset..offset + 8)?;
     let (sec_bytes, nsec_bytes) = (
         [body[0], body[1], body[2], body[3]],
         [body[4], body[5], body[6], body[7]],
@@ -30,6 +49,31 @@ mod tests {
     use comanip_protocol::encode;
     use comanip_protocol::msgs::{Belief, RobotState};
     use comanip_protocol::ros::{Clock, Header, Time, WrenchStamped};
+
+    #[test]
+    fn reads_a_tf_message_by_its_first_transform() {
+        use comanip_protocol::ros::{TfMessage, TransformStamped};
+        let stamp = Time { sec: 7, nanosec: 5 };
+        let one = |frame: &str| TransformStamped {
+            header: Header::new(stamp, frame),
+            child_frame_id: "flange".into(),
+            ..TransformStamped::default()
+        };
+        let tf = TfMessage {
+            transforms: vec![one("base"), one("flange")],
+        };
+        let bytes = encode(&tf).unwrap();
+        assert_eq!(stamp_ns(&bytes, "tf2_msgs/msg/TFMessage"), Some(7_000_000_005));
+        assert_ne!(
+            header_stamp_ns(&bytes),
+            Some(7_000_000_005),
+            "the count is not a time"
+        );
+        let empty = encode(&TfMessage::default()).unwrap();
+        assert_eq!(stamp_ns(&empty, "tf2_msgs/msg/TFMessage"), None);
+        let clock = encode(&Clock { clock: stamp }).unwrap();
+        assert_eq!(stamp_ns(&clock, "rosgraph_msgs/msg/Clock"), Some(7_000_000_005));
+    }
 
     #[test]
     fn reads_the_stamp_of_every_kind_of_message() {

@@ -15,6 +15,9 @@ use thiserror::Error;
 
 use crate::convert;
 
+/// The `tf` stream is published every this many 1 kHz steps (100 Hz).
+const TF_EVERY_STEPS: u64 = 10;
+
 /// Settings of the sim node (`comanip sim`, `comanip run sim`). Every key is optional.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -37,6 +40,76 @@ pub struct Config {
     /// Keep running (holding the last state, publishing nothing new) after the scenario ends, until shut
     /// down, instead of returning. Default false.
     pub linger: bool,
+    /// The frame ids of `robot/state`, `ft/raw` and the `tf` stream (`[tf]`).
+    pub tf: TfFrames,
+}
+
+/// The cell's coordinate frames as the sim names them (`[tf]` in its config): the ids in the headers of
+/// `robot/state` and `ft/raw`, and the frames of the `tf` stream (ROS 2's `/tf` in ROS 2 mode), 100 Hz:
+/// `base -> flange` (the robot's measured pose), `flange -> sensor` (the F/T sensor, at the flange),
+/// `flange -> tool` (the tip, at the scenario's `tool.tip_offset_m`) and `base -> hand` (the handle the
+/// person holds, oriented as the base). The sim's world frame is the robot's base frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TfFrames {
+    /// Publish the `tf` stream. Default true.
+    pub publish: bool,
+    /// The robot's base frame: the parent of the others and the frame of `robot/state`. Default `base`.
+    pub base: String,
+    /// The flange, whose pose `robot/state` carries. Default `flange`.
+    pub flange: String,
+    /// The F/T sensor, the frame of `ft/raw`. Default `ft_sensor`.
+    pub sensor: String,
+    /// The tool tip. Default `tool_tip`.
+    pub tool: String,
+    /// The person's hand. Default `hand`.
+    pub hand: String,
+}
+
+impl Default for TfFrames {
+    fn default() -> Self {
+        Self {
+            publish: true,
+            base: convert::BASE_FRAME.into(),
+            flange: "flange".into(),
+            sensor: convert::SENSOR_FRAME.into(),
+            tool: "tool_tip".into(),
+            hand: "hand".into(),
+        }
+    }
+}
+
+impl TfFrames {
+    fn validate(&self) -> Result<(), Error> {
+        let frames = [
+            ("tf.base", &self.base),
+            ("tf.flange", &self.flange),
+            ("tf.sensor", &self.sensor),
+            ("tf.tool", &self.tool),
+            ("tf.hand", &self.hand),
+        ];
+        for (i, (key, id)) in frames.iter().enumerate() {
+            let valid = !id.is_empty()
+                && id.len() <= 128
+                && !id.starts_with('/')
+                && id.chars().all(|c| c.is_ascii_alphanumeric() || "_/".contains(c));
+            if !valid {
+                return Err(Error::Config {
+                    key,
+                    value: format!("{id:?}"),
+                    allowed: "a tf2 frame id: 1-128 of [A-Za-z0-9_/], not starting with '/'",
+                });
+            }
+            if frames[..i].iter().any(|(_, other)| other == id) {
+                return Err(Error::Config {
+                    key,
+                    value: format!("{id:?}"),
+                    allowed: "every frame of [tf] must have its own id",
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 impl Default for Config {
@@ -49,6 +122,7 @@ impl Default for Config {
             lockstep_timeout_ms: 50.0,
             max_speed: None,
             linger: false,
+            tf: TfFrames::default(),
         }
     }
 }
@@ -123,7 +197,7 @@ impl Config {
                 allowed: "must be in (0, 10000] ms",
             });
         }
-        Ok(())
+        self.tf.validate()
     }
 
     /// The scenario this config names, with the seed override applied.
@@ -181,6 +255,15 @@ pub fn run_scenario(
     let mut state_pub = bus.publisher(&streams::ROBOT_STATE)?;
     let mut truth_pub = bus.publisher(&streams::SIM_TRUTH)?;
     let mut clock_pub = bus.publisher(&streams::SIM_CLOCK)?;
+    let frames = &config.tf;
+    let mut tf_pub = if frames.publish {
+        Some(bus.publisher(&streams::TF)?)
+    } else {
+        None
+    };
+    // Built once; each publication rewrites its stamps and transforms in place.
+    let mut tf = convert::tf_message(frames);
+    let tip_offset = sim.scenario().tool.tip_offset_m;
     let commands = bus.channel(&streams::ROBOT_COMMAND, 4096)?;
     let received = Arc::new(AtomicU64::new(0));
 
@@ -194,7 +277,7 @@ pub fn run_scenario(
     let steps = (duration_s * 1000.0).round() as u64;
     // Publish the initial state so the services can start from it.
     let mut stamp = Time::from_nanos(0);
-    state_pub.put(&convert::robot_state(&sim.robot_state(), stamp, 0))?;
+    state_pub.put(&convert::robot_state(&sim.robot_state(), stamp, 0, &frames.base))?;
     while report.steps < steps && !shutdown.is_triggered() {
         // The command answering the state at `stamp`: in lockstep wait for it; in real time, as a robot's
         // 1 kHz cycle does, wait for the next tick and take the newest that arrived in the period (draining
@@ -243,11 +326,17 @@ pub fn run_scenario(
         let out = sim.step(&last);
         report.steps += 1;
         stamp = Time::from_nanos(out.time_ns());
-        ft_pub.put(&convert::ft_raw(&out.ft_raw, stamp))?;
+        ft_pub.put(&convert::ft_raw(&out.ft_raw, stamp, &frames.sensor))?;
         truth_pub.put(&convert::truth(&out.truth, stamp))?;
         clock_pub.put(&Clock { clock: stamp })?;
+        if let Some(tf_pub) = tf_pub.as_mut()
+            && out.step % TF_EVERY_STEPS == 0
+        {
+            convert::update_tf(&mut tf, &out.robot, tip_offset, out.truth.hand, stamp);
+            tf_pub.put(&tf)?;
+        }
         // The state last: in lockstep it is what the driver answers.
-        state_pub.put(&convert::robot_state(&out.robot, stamp, out.step))?;
+        state_pub.put(&convert::robot_state(&out.robot, stamp, out.step, &frames.base))?;
     }
     report.simulated_s = sim.time_s();
     report.wall_s = start.elapsed().as_secs_f64();
