@@ -613,13 +613,8 @@ fn sixty_seconds_on_franka_sim_without_a_reflex() {
         (moved - predicted).abs() <= 0.1 * predicted,
         "moved {moved} m, predicted {predicted} m"
     );
-    // Off the push's axis the flange stays within a tenth of the stroke (3.3 mm): a frame or sign error in the
-    // push's way from the stand-in sensor through sensing and the driver moves it by the whole stroke. One run on
-    // a loaded machine drifted 2.35 mm along y (z within 1 um) while franka-sim's states came up to 35 ms apart,
-    // not yet explained.
-    let stroke = predicted.abs();
     assert!(
-        (b[1] - a[1]).abs() < 0.1 * stroke && (b[2] - a[2]).abs() < 0.1 * stroke,
+        (b[1] - a[1]).abs() < 0.002 && (b[2] - a[2]).abs() < 0.002,
         "off-axis drift {a:?} -> {b:?}"
     );
 
