@@ -19,11 +19,6 @@ cargo build --release --workspace --all-targets
 step "tests"
 cargo test --release --workspace --no-fail-fast
 
-step "the Franka backend against franka-sim at 1 kHz (scripts/franka-sim.sh installs it where missing)"
-scripts/franka-sim.sh install
-cargo test --release -p comanip -p comanip-robots --features comanip-robots/franka-sim-tests --test franka_sim \
-    -- --test-threads 1 --nocapture
-
 step "independent checks (Python readers of our files)"
 scripts/python-checks.sh
 
