@@ -141,6 +141,8 @@ impl CommandConverter {
 
 #[cfg(test)]
 mod tests {
+    use std::f64::consts::FRAC_1_SQRT_2;
+
     use super::*;
     use crate::TfFrames;
 
@@ -154,7 +156,7 @@ mod tests {
         let mut tf = tf_message(&frames);
         let robot = sim::RobotState {
             position: [0.5, 0.1, 0.3],
-            orientation: [0.0, 0.0, 0.7071067811865476, 0.7071067811865476],
+            orientation: [0.0, 0.0, FRAC_1_SQRT_2, FRAC_1_SQRT_2],
             ..sim::RobotState::default()
         };
         let stamp = Time::from_nanos(1_500_000_000);
@@ -175,7 +177,7 @@ mod tests {
         );
         assert!(tf.transforms.iter().all(|t| t.header.stamp == stamp));
         assert_eq!(tf.transforms[0].transform.translation.z, 0.3);
-        assert_eq!(tf.transforms[0].transform.rotation.z, 0.7071067811865476);
+        assert_eq!(tf.transforms[0].transform.rotation.z, FRAC_1_SQRT_2);
         assert_eq!(tf.transforms[2].transform.translation.z, -0.1);
         assert_eq!(tf.transforms[3].transform.translation.x, 0.45);
         comanip_protocol::Validate::validate(&tf).expect("a valid TFMessage");
